@@ -16,7 +16,8 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 demo: $(STAMP)
-	$(PY) -m lieflow.examples.example23
+	$(VENV)/bin/lieflow figure1 --out results
+	@echo "Figure 1 files: $(CURDIR)/results/figure1.png, figure1.csv, figure1.json"
 
 bench: $(STAMP)
 	$(PY) benchmarks/example23.py

@@ -1,0 +1,21 @@
+"""lieflow: intrinsic ODE solvers on Lie groups and homogeneous spaces.
+
+``import lieflow as lf``; see DESIGN.md for the layers and README.md for a tour.
+"""
+
+from .actions import ConjugationAction, LeftAction, RightAction
+from .coordinates import CayleyCoordinates, ExpCoordinates
+from .groups import (GL, SE2, SE3, SL, SO, SO2, SO3, DirectProduct, LieGroup, MatrixGroup, Rn,
+                     SemidirectProduct)
+from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, ExtrinsicRK, Method,
+                      RKMK4Optimised, get_method, methods)
+from .solve import Solution, solve
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "SO2", "SO3", "SE2", "SE3", "GL", "SL", "SO", "Rn", "DirectProduct", "SemidirectProduct",
+    "LieGroup", "MatrixGroup", "LeftAction", "RightAction", "ConjugationAction", "ExpCoordinates",
+    "CayleyCoordinates", "ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman",
+    "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
+]

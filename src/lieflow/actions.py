@@ -1,0 +1,169 @@
+"""Group actions on homogeneous spaces (layer 2 of DESIGN.md).
+
+An action says how a group element moves a point of the manifold, which ODE form it
+integrates, and therefore which trivialisation of ``dexpinv`` an RKMK method needs
+(ERRATA 6): for ``y = exp(u) y0`` with ``y' = xi y`` the algebra ODE is
+``u' = dexpinv_{u,right}(xi)``; for ``y = y0 exp(u)`` with ``y' = y xi`` it is
+``u' = dexpinv_{u,left}(xi)``. The user picks the action and never the side.
+
+Points are the state ``y`` of the ODE: a group element ``(n, n)`` or, for left
+actions, a vector ``(n,)`` moved by the group's matrices (SO(3) on unit vectors of
+S^2 or on R^3, SO(2) on S^1, SE(3) on homogeneous points ``(x, y, z, 1)``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .groups.base import LieGroup
+
+
+class Action:
+    """Base class: a group ``G`` acting on points, with the ODE form it integrates.
+
+    Attributes
+    ----------
+    group : LieGroup
+    dexpinv_side : {"left", "right"}
+        Trivialisation of ``dexpinv`` that the exponential coordinates of this action need.
+    """
+
+    dexpinv_side = "right"
+    #: which side a step's group increment ``g`` multiplies: "left" (``g y``, or
+    #: ``g y g^-1``) or "right" (``y g``); methods that build ``g`` as a product use it
+    multiplies = "left"
+    #: point kinds this action accepts: "element" (n, n) and/or "vector" (n,)
+    kinds = ("element",)
+
+    def __init__(self, group: LieGroup):
+        if not isinstance(group, LieGroup):
+            raise TypeError(f"{type(self).__name__} needs a LieGroup such as lf.SO3; got {group!r}")
+        self.group = group
+
+    @property
+    def bracket_sign(self) -> float:
+        """Sign of the commutator terms of commutator-based methods (ERRATA 5).
+
+        ``-1`` when ``dexpinv = v - [u, v]/2 + ...`` (side right), ``+1`` otherwise.
+        """
+        return -1.0 if self.dexpinv_side == "right" else 1.0
+
+    def point_kind(self, y) -> str:
+        """Classify a point by shape; raise ``ValueError`` if the action cannot move it."""
+        n = self.group.n
+        shape = np.shape(y)
+        if shape == (n, n) and "element" in self.kinds:
+            return "element"
+        if shape == (n,) and "vector" in self.kinds:
+            return "vector"
+        expected = " or ".join({"element": f"({n}, {n})", "vector": f"({n},)"}[k] for k in self.kinds)
+        raise ValueError(
+            f"{type(self).__name__}({self.group.name}) moves points of shape {expected}; "
+            f"got y0 with shape {shape}"
+        )
+
+    def check_point(self, y, tol: float = 1e-10):
+        """Validate ``y`` (shape, finiteness, group membership for elements)."""
+        kind = self.point_kind(y)
+        if not np.all(np.isfinite(y)):
+            raise ValueError("y0 contains NaN or inf")
+        if kind == "element":
+            self.group.check(y, tol)
+        return kind
+
+    def defects(self, y) -> dict:
+        """Named distances of state(s) ``(..., n, n)`` from the manifold (drift of extrinsic methods)."""
+        if np.shape(y)[-2:] == (self.group.n, self.group.n):
+            return self.group.defects(y)
+        return {}
+
+    def act(self, g, y, kind=None):
+        """Move point(s) ``y`` by group element(s) ``g``.
+
+        ``kind`` ("element" or "vector", see :meth:`point_kind`) tells batched vectors
+        from matrices; left out, a 1-d ``y`` is a vector.
+        """
+        raise NotImplementedError
+
+    def velocity(self, xi, y, kind=None):
+        """The vector field ``y'`` in the embedding for algebra vector ``xi``."""
+        raise NotImplementedError
+
+    def __repr__(self):
+        return f"{type(self).__name__}({self.group.name})"
+
+
+class LeftAction(Action):
+    """``y' = hat(xi(t, y)) y``, advanced by ``y <- exp(u) y``.
+
+    ``y`` is a group element ``(n, n)`` or a vector ``(n,)`` (point of a homogeneous
+    space of G: S^2 under SO(3), S^1 under SO(2), homogeneous R^3 under SE(3)).
+    Exponential coordinates use ``dexpinv_{u,right}`` (ERRATA 6).
+    """
+
+    dexpinv_side = "right"
+    kinds = ("element", "vector")
+
+    def act(self, g, y, kind=None):
+        if kind == "vector" or (kind is None and np.ndim(y) == 1):  # vectors: (..., n)
+            return (g @ y[..., None])[..., 0]
+        return g @ y
+
+    def velocity(self, xi, y, kind=None):
+        return self.act(self.group.hat(xi), y, kind)
+
+
+class RightAction(Action):
+    """``y' = y hat(xi(t, y))``, advanced by ``y <- y exp(u)``; ``y`` is a group element.
+
+    This is the body-frame form (e.g. attitude ``R' = R hat(omega)``). Exponential
+    coordinates use ``dexpinv_{u,left}`` (ERRATA 6).
+    """
+
+    dexpinv_side = "left"
+    multiplies = "right"
+
+    def act(self, g, y, kind=None):
+        return y @ g
+
+    def velocity(self, xi, y, kind=None):
+        return y @ self.group.hat(xi)
+
+
+class ConjugationAction(Action):
+    """Isospectral flows ``L' = [hat(xi(t, L)), L]``, advanced by ``L <- g L g^{-1}``.
+
+    ``L`` is any ``(n, n)`` matrix (e.g. symmetric, for Toda-type flows); its
+    eigenvalues are preserved to round-off. Since ``L(t) = g(t) L0 g(t)^{-1}`` with
+    ``g' = xi g``, exponential coordinates use ``dexpinv_{u,right}``.
+    """
+
+    dexpinv_side = "right"
+
+    def check_point(self, y, tol: float = 1e-10):
+        kind = self.point_kind(y)
+        if not np.all(np.isfinite(y)):
+            raise ValueError("y0 contains NaN or inf")
+        return kind
+
+    def defects(self, y) -> dict:
+        return {}
+
+    def act(self, g, y, kind=None):
+        return g @ y @ self.group.inverse(g)
+
+    def velocity(self, xi, y, kind=None):
+        X = self.group.hat(xi)
+        return X @ y - y @ X
+
+
+def as_action(action) -> Action:
+    """Accept an :class:`Action`; a bare group means ``LeftAction(group)``."""
+    if isinstance(action, Action):
+        return action
+    if isinstance(action, LieGroup):
+        return LeftAction(action)
+    raise TypeError(
+        "action must be an Action such as lf.LeftAction(lf.SO3) or lf.RightAction(lf.SE3); "
+        f"got {action!r}"
+    )

@@ -1,0 +1,1 @@
+"""The seed's examples as runnable problems (``python -m lieflow.examples.NAME``)."""

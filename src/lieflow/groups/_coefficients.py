@@ -1,0 +1,175 @@
+"""Singular scalar coefficients of the closed-form groups (DESIGN.md, numerics policy).
+
+Every coefficient is an even function of the rotation angle ``theta`` with a removable
+singularity at 0, so each one is evaluated from ``theta2 = theta**2`` (what callers
+have, as ``w . w``): below its own switch point a Taylor series in ``theta2`` (exact
+rational coefficients, from the sin/cos series or the Bernoulli numbers, rounded once),
+above it the closed form. The select is branch-free and NaN-free: the closed form is fed
+``max(theta, switch)``, so it never divides by zero, and a ``where`` picks the branch;
+the same code can be traced and differentiated by JAX.
+
+Switch points and series lengths were chosen so that both branches are accurate on both
+sides of the switch. Measured maximum relative error against mpmath (closed form at
+40+ digits, evaluated at the exact double input; ``theta`` rounded so ``theta**2`` is
+exact), 2000 points each in ``[1e-12, switch)`` (series) and ``[switch, 3]`` (closed
+form), then each branch alone within 3% of the switch (NumPy 2.4, glibc, x86-64):
+
+=================  ======  =====  ========  ========  ==============  ==============
+coefficient        switch  terms  series    closed    series +3%      closed -3%
+=================  ======  =====  ========  ========  ==============  ==============
+``sinc``           0.1     5      5.5e-17   1.7e-16   5.8e-17         1.2e-16
+``one_minus_cos``  0.1     5      5.5e-17   3.5e-16   5.5e-17         2.6e-16
+``t_minus_sin``    1.0     8      1.8e-16   4.1e-16   2.2e-16         4.1e-16
+``half_cot``       1.8     15     1.4e-16   3.8e-16   1.9e-16         3.9e-16
+``se3_c``          2.2     11     1.9e-16   4.6e-16   1.6e-16         5.2e-16
+``se3_d``          2.6     12     1.2e-16   6.0e-16   1.5e-16         5.4e-16
+=================  ======  =====  ========  ========  ==============  ==============
+
+``tests/test_coefficients.py`` re-measures these. The closed forms of ``t_minus_sin`` and
+``half_cot`` lose digits like ``eps / theta**2`` (1.5e-15 at 0.6 and 1.3e-15 at 1.0),
+those of ``se3_c`` and ``se3_d`` like ``eps / theta**4`` (at 1.0: 3.4e-15 and 3.1e-14;
+at 2.0, 5.6e-16 and 1.3e-15), hence switches between 1 and 2.6; ``sinc`` and
+``one_minus_cos`` (as ``2 sin(t/2)**2 / t**2``) are accurate to a few ulp for every
+``theta > 0`` and switch only to avoid ``0/0``.
+"""
+
+from __future__ import annotations
+
+import math
+
+from fractions import Fraction
+from math import comb, factorial
+
+import numpy as np
+
+from .._backend import namespace
+
+_SCALARS = (float, np.float64)
+
+
+def _sin_taylor(k: int) -> Fraction:
+    """Coefficient of ``t**k`` in ``sin t``."""
+    return Fraction((-1) ** ((k - 1) // 2), factorial(k)) if k % 2 else Fraction(0)
+
+
+def _cos_taylor(k: int) -> Fraction:
+    """Coefficient of ``t**k`` in ``cos t``."""
+    return Fraction(0) if k % 2 else Fraction((-1) ** (k // 2), factorial(k))
+
+
+def bernoulli(m: int) -> Fraction:
+    """Bernoulli number ``B_m`` (``B_1 = -1/2``), exactly, from ``sum_k C(m+1, k) B_k = 0``.
+
+    (``scipy.special.bernoulli`` returns ``B_4`` with relative error 1.7e-12 in SciPy 1.17.)
+    """
+    b = [Fraction(1)]
+    for j in range(1, m + 1):
+        b.append(-sum(comb(j + 1, k) * b[k] for k in range(j)) / (j + 1))
+    return b[m]
+
+
+def _half_cot_taylor(k: int) -> Fraction:
+    """Coefficient of ``t**k`` in ``1 - (t/2) cot(t/2) = -sum_{n>=1} (-1)^n B_2n t^2n / (2n)!``."""
+    if k == 0 or k % 2:
+        return Fraction(0)
+    return -(-1) ** (k // 2) * bernoulli(k) / factorial(k)
+
+
+class Coefficient:
+    """A scalar ``f(theta)``, even and smooth at 0, evaluated from ``theta2 = theta**2``.
+
+    Parameters
+    ----------
+    name : str
+        The formula, for ``repr``.
+    closed : callable
+        ``(xp, theta) -> f(theta)``, used for ``theta >= switch``.
+    numerator : callable
+        ``k -> Fraction``: coefficient of ``t**k``, for ``k >= power``, in the Taylor
+        series of ``f(t) * t**power`` (the closed form's numerator; lower ones vanish).
+    power : int
+        ``f(t) = numerator(t) / t**power``, so the series of ``f`` in ``t**2`` has
+        coefficients ``numerator(2 m + power)``.
+    switch : float
+        Angle below which the series is used.
+    terms : int
+        Number of series terms (powers ``theta2**0 .. theta2**(terms-1)``).
+    """
+
+    def __init__(self, name, closed, numerator, power, switch, terms):
+        self.name = name
+        self.switch = switch
+        self.switch2 = switch * switch
+        self.closed = closed
+        self.exact_series = tuple(numerator(2 * m + power) for m in range(terms))
+        self.series = tuple(float(c) for c in self.exact_series)
+        self._last, self._rest = self.series[-1], self.series[-2::-1]  # Horner's order
+
+    def taylor(self, theta2):
+        """The series branch alone: ``sum_m series[m] theta2**m`` (Horner)."""
+        total = self._last
+        for c in self._rest:
+            total = total * theta2 + c
+        return total
+
+    def __call__(self, theta2):
+        """``f(theta)`` for ``theta2 = theta**2 >= 0`` (any shape, NumPy or JAX)."""
+        if type(theta2) is float:
+            # one angle from a component kernel (lieflow._backend.components): a float back
+            if theta2 < self.switch2:
+                return self.taylor(theta2)
+            return self.closed(math, math.sqrt(theta2))
+        if type(theta2) in _SCALARS or (type(theta2) is np.ndarray and theta2.ndim == 0):
+            # one angle (every unbatched step): the same formulas on floats, through the
+            # math module, cost a tenth of the array path's per-call overhead
+            t2 = float(theta2)
+            if not math.isfinite(t2):  # as the array path does: NaN, not math's ValueError
+                return np.float64(np.nan)
+            if t2 < self.switch2:
+                return np.float64(self.taylor(t2))
+            return np.float64(self.closed(math, math.sqrt(t2)))
+        xp = namespace(theta2)
+        small = theta2 < self.switch2
+        # the closed form only ever sees theta >= switch, so it makes no 0/0 (nor a NaN
+        # gradient: maximum passes no gradient to the side it drops)
+        theta = xp.sqrt(xp.maximum(theta2, self.switch2))
+        return xp.where(small, self.taylor(theta2), self.closed(xp, theta))
+
+    def __repr__(self):
+        return f"Coefficient({self.name}, switch={self.switch}, terms={len(self.series)})"
+
+
+#: ``sin(t) / t`` -> 1.
+sinc = Coefficient(
+    "sin(t)/t", lambda xp, t: xp.sin(t) / t,
+    _sin_taylor, 1, switch=0.1, terms=5)
+
+#: ``(1 - cos t) / t**2`` -> 1/2, evaluated as ``2 sin(t/2)**2 / t**2`` (no cancellation).
+one_minus_cos = Coefficient(
+    "(1-cos t)/t^2", lambda xp, t: 0.5 * (xp.sin(0.5 * t) / (0.5 * t)) ** 2,
+    lambda k: -_cos_taylor(k), 2, switch=0.1, terms=5)
+
+#: ``(t - sin t) / t**3`` -> 1/6.
+t_minus_sin = Coefficient(
+    "(t-sin t)/t^3", lambda xp, t: (t - xp.sin(t)) / (t * t * t),
+    lambda k: -_sin_taylor(k), 3, switch=1.0, terms=8)
+
+#: ``g(t) = (1 - (t/2) cot(t/2)) / t**2`` -> 1/12, the ``ad_u**2`` coefficient of
+#: SO(3) ``dexpinv``; poles at ``t = 2 pi k``, ``k != 0``.
+half_cot = Coefficient(
+    "(1-(t/2)cot(t/2))/t^2", lambda xp, t: (1.0 - 0.5 * t / xp.tan(0.5 * t)) / (t * t),
+    _half_cot_taylor, 2, switch=1.8, terms=15)
+
+#: Seed note's SE(3) ``c_t = -sin t / t**3 + 2 (1 - cos t) / t**4`` -> 1/12.
+se3_c = Coefficient(
+    "(2(1-cos t)-t sin t)/t^4",
+    lambda xp, t: (4.0 * xp.sin(0.5 * t) ** 2 - t * xp.sin(t)) / (t * t) ** 2,
+    lambda k: -2 * _cos_taylor(k) - _sin_taylor(k - 1), 4, switch=2.2, terms=11)
+
+#: Seed note's SE(3) ``d_t = -2 / t**4 + 3 sin t / t**5 - cos t / t**4`` -> -1/60.
+se3_d = Coefficient(
+    "(3 sin t-t(2+cos t))/t^5",
+    lambda xp, t: (3.0 * xp.sin(t) - t * (2.0 + xp.cos(t))) / (t * (t * t) ** 2),
+    lambda k: 3 * _sin_taylor(k) - _cos_taylor(k - 1), 5, switch=2.6, terms=12)
+
+ALL = (sinc, one_minus_cos, t_minus_sin, half_cot, se3_c, se3_d)

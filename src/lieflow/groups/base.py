@@ -1,0 +1,233 @@
+"""The interface every matrix Lie group implements, with generic fallbacks.
+
+A group is a namespace of pure, batched functions on arrays. Group elements are
+``(..., n, n)`` matrices; algebra elements are ``(..., dim)`` coordinate vectors in a
+fixed basis ``E_1 .. E_dim`` of the Lie algebra, ``hat(v) = sum_i v_i E_i``. Every
+function broadcasts over leading axes.
+
+Conventions (seed note, appendix E, with ERRATA 6):
+
+* ``ad_u v = [u, v] = vee(hat(u) hat(v) - hat(v) hat(u))``;
+* ``dexp_{u,left}  = (I - exp(-ad_u)) / ad_u = sum_k (-1)^k ad_u^k / (k+1)!``, so that
+  ``exp(u)^{-1} d/dt exp(u(t)) = hat(dexp_{u,left} u')``;
+* ``dexp_{u,right} = (exp(ad_u) - I) / ad_u = sum_k ad_u^k / (k+1)!``, so that
+  ``(d/dt exp(u(t))) exp(u)^{-1} = hat(dexp_{u,right} u')``;
+* ``dexpinv_{u,right} = sum_k B_k / k! ad_u^k`` (``B_1 = -1/2``) and
+  ``dexpinv_{u,left} = sum_k (-1)^k B_k / k! ad_u^k``.
+
+Since ``dexp_{u,left} = dexp_{-u,right}`` (and likewise for the inverses), a subclass
+with a closed form overrides only the right-trivialised kernels ``_dexp_right`` and
+``_dexpinv_right``; the left side follows by negating ``u``. The generic kernels here
+sum the series (``scipy.special.bernoulli``) and are what every closed form is tested
+against.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from fractions import Fraction
+from math import factorial as exact_factorial
+
+import numpy as np
+from scipy.special import factorial
+
+from .._backend import asarray, namespace
+from ._coefficients import bernoulli
+
+#: Most terms any series sums; the Bernoulli series converges only for ||ad_u|| < 2 pi,
+#: and at ||ad_u|| = pi its terms fall like 4^-k, so 80 terms reach round-off there.
+_MAX_TERMS = 80
+
+
+@functools.lru_cache(maxsize=None)
+def _bernoulli_coefficients(n_terms: int) -> np.ndarray:
+    """``B_k / k!`` for ``k = 0 .. n_terms-1``, with ``B_1 = -1/2``, from exact fractions
+    (``scipy.special.bernoulli`` has ``B_4`` wrong by 1.7e-12 relative in SciPy 1.17)."""
+    return np.array([float(bernoulli(k) / Fraction(exact_factorial(k))) for k in range(n_terms)])
+
+
+def _side_sign(side: str) -> float:
+    if side == "left":
+        return -1.0
+    if side == "right":
+        return 1.0
+    raise ValueError(f"side must be 'left' or 'right', got {side!r}")
+
+
+class LieGroup:
+    """A matrix Lie group: required data and the API derived from it.
+
+    Subclasses set ``name``, ``dim`` (dimension of the algebra) and ``n`` (matrix
+    size), and implement ``hat``, ``vee``, ``exp`` and ``log``; everything else has a
+    generic definition that closed forms may override.
+
+    Attributes
+    ----------
+    quadratic : bool
+        True when the group preserves a quadratic form (``SO(n)``, ``SE(n)`` in
+        homogeneous form), so that the Cayley map takes its algebra into it.
+    """
+
+    name: str = "G"
+    dim: int
+    n: int
+    quadratic: bool = False
+    #: True when ``_dexpinv_right`` is exact (closed form or a series summed to
+    #: round-off); False when integrators should truncate the series themselves.
+    exact_dexpinv: bool = True
+
+    # --- required -------------------------------------------------------------
+    def hat(self, v):
+        """Algebra vector ``(..., dim)`` -> matrix ``(..., n, n)``."""
+        raise NotImplementedError
+
+    def vee(self, X):
+        """Algebra matrix ``(..., n, n)`` -> vector ``(..., dim)``."""
+        raise NotImplementedError
+
+    def exp(self, v):
+        """Exponential map, ``(..., dim)`` -> ``(..., n, n)``."""
+        raise NotImplementedError
+
+    def log(self, g):
+        """Logarithm (principal branch), ``(..., n, n)`` -> ``(..., dim)``."""
+        raise NotImplementedError
+
+    # --- group operations -----------------------------------------------------
+    def identity(self, batch_shape=()):
+        """Identity element, shape ``batch_shape + (n, n)``."""
+        return np.broadcast_to(np.eye(self.n), tuple(batch_shape) + (self.n, self.n)).copy()
+
+    def compose(self, a, b):
+        """Group product ``a b``."""
+        return a @ b
+
+    def inverse(self, a):
+        """Group inverse ``a^{-1}``."""
+        xp = namespace(a)
+        return xp.linalg.inv(a)
+
+    # --- membership -------------------------------------------------------------
+    def defects(self, g) -> dict:
+        """Named measures of how far ``g`` (``(..., n, n)``) is from the group.
+
+        Returns a dict ``label -> array of shape (...)``; all zero on the group.
+        The generic group only requires invertibility.
+        """
+        g = np.asarray(g, dtype=float)
+        return {"singular (1 if cond(g) > 1e12)": np.where(np.linalg.cond(g) > 1e12, 1.0, 0.0)}
+
+    def check(self, g, tol: float = 1e-10):
+        """Raise ``ValueError`` naming the first defect of ``g`` above ``tol``."""
+        g = np.asarray(g, dtype=float)
+        if g.shape[-2:] != (self.n, self.n):
+            raise ValueError(
+                f"{self.name} elements are ({self.n}, {self.n}) matrices; got shape {g.shape}"
+            )
+        if not np.all(np.isfinite(g)):
+            raise ValueError(f"{self.name} element contains NaN or inf")
+        for label, value in self.defects(g).items():
+            worst = float(np.max(value))
+            if worst > tol:
+                raise ValueError(
+                    f"not an element of {self.name}: {label} = {worst:.3g} > tol = {tol:g}; "
+                    "project it onto the group first, or pass check=False"
+                )
+
+    def is_member(self, g, tol: float = 1e-10) -> bool:
+        """True when every defect of ``g`` is at most ``tol``."""
+        try:
+            self.check(g, tol)
+        except ValueError:
+            return False
+        return True
+
+    # --- adjoint representations ------------------------------------------------
+    def Ad(self, g, v):
+        """Adjoint action ``vee(g hat(v) g^{-1})``; ``(..., n, n), (..., dim) -> (..., dim)``."""
+        return self.vee(g @ self.hat(v) @ self.inverse(g))
+
+    def Ad_matrix(self, g):
+        """Matrix of ``Ad_g`` in the algebra basis, ``(..., n, n) -> (..., dim, dim)``."""
+        xp = namespace(g)
+        eye = xp.eye(self.dim)
+        cols = self.Ad(g[..., None, :, :], eye)  # (..., dim(col), dim)
+        return xp.swapaxes(cols, -1, -2)
+
+    def ad(self, u):
+        """Matrix of ``ad_u = [u, .]``, ``(..., dim) -> (..., dim, dim)``."""
+        xp = namespace(u)
+        u = asarray(u, xp)
+        eye = xp.eye(self.dim)
+        cols = self.bracket(u[..., None, :], eye)  # column j is [u, e_j]
+        return xp.swapaxes(cols, -1, -2)
+
+    def bracket(self, a, b):
+        """Lie bracket ``[a, b] = vee(hat(a) hat(b) - hat(b) hat(a))``."""
+        A, B = self.hat(a), self.hat(b)
+        return self.vee(A @ B - B @ A)
+
+    # --- derivative of exp ----------------------------------------------------
+    def dexp(self, u, v, side: str = "left", order: int | None = None):
+        """``dexp_{u,side}(v)`` (module docstring); ``order`` truncates the series at ``ad_u^order``."""
+        s = _side_sign(side)
+        u = asarray(u)
+        if order is not None:
+            return self._series(s * u, v, _dexp_coefficients(order + 1), order + 1)
+        return self._dexp_right(s * u, v)
+
+    def dexpinv(self, u, v, side: str = "left", order: int | None = None):
+        """``dexpinv_{u,side}(v)``, the inverse of :meth:`dexp`.
+
+        ``order`` keeps the Bernoulli series up to ``ad_u^order`` (RKMK of order p needs
+        ``order >= p - 2``, REFERENCES 1.2); ``None`` gives the exact value.
+        """
+        s = _side_sign(side)
+        u = asarray(u)
+        if order is not None:
+            return self._series(s * u, v, _bernoulli_coefficients(order + 1), order + 1)
+        return self._dexpinv_right(s * u, v)
+
+    def _dexp_right(self, u, v):
+        return self._series(u, v, _dexp_coefficients(_MAX_TERMS), None)
+
+    def _dexpinv_right(self, u, v):
+        return self._series(u, v, _bernoulli_coefficients(_MAX_TERMS), None)
+
+    def _series(self, u, v, coefficients, n_terms):
+        """``sum_k coefficients[k] ad_u^k v``: all ``n_terms`` terms, or until round-off when None."""
+        xp = namespace(u, v)
+        u, v = asarray(u, xp), asarray(v, xp)
+        term = v + 0.0 * u  # broadcast once so the loop keeps a fixed shape
+        total = coefficients[0] * term
+        limit = len(coefficients) if n_terms is None else n_terms
+        small = 0
+        converged = n_terms is not None
+        for k in range(1, limit):
+            term = self.bracket(u, term)
+            if coefficients[k] == 0.0:
+                continue
+            contribution = coefficients[k] * term
+            total = total + contribution
+            if n_terms is None:
+                # stop after two consecutive non-zero terms below round-off
+                scale = np.max(np.abs(np.asarray(total))) + np.finfo(float).tiny
+                small = small + 1 if np.max(np.abs(np.asarray(contribution))) <= 1e-17 * scale else 0
+                if small >= 2:
+                    converged = True
+                    break
+        if not converged:
+            raise ValueError(
+                f"the series in ad_u did not converge in {limit} terms; the Bernoulli series needs "
+                "||ad_u|| < 2 pi (for RKMK: a smaller step)")
+        return total
+
+    def __repr__(self):
+        return self.name
+
+
+@functools.lru_cache(maxsize=None)
+def _dexp_coefficients(n_terms: int) -> np.ndarray:
+    """``1 / (k+1)!`` for ``k = 0 .. n_terms-1``."""
+    return 1.0 / factorial(np.arange(n_terms) + 1)

@@ -1,0 +1,144 @@
+"""A generic matrix Lie group given by a basis of its algebra.
+
+``exp`` is ``scipy.linalg.expm``, ``log`` is ``scipy.linalg.logm`` projected onto the
+algebra, ``ad`` comes from the structure constants ``[E_i, E_j] = sum_k C_ijk E_k``,
+and ``dexp``/``dexpinv`` are the series of :mod:`lieflow.groups.base`. This is the
+reference every closed form is tested against, and it works for any matrix group
+(``GL(n)``, ``SO(n)``, ``SL(n)``, ...), on NumPy only.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import scipy.linalg
+
+from .base import LieGroup
+
+
+class MatrixGroup(LieGroup):
+    """Matrix group with algebra spanned by ``basis`` (shape ``(dim, n, n)``).
+
+    Parameters
+    ----------
+    basis : array_like, shape (dim, n, n)
+        Linearly independent matrices spanning the Lie algebra (closed under the
+        commutator); algebra vectors are coordinates in this basis.
+    name : str
+        Display name.
+    defects : callable, optional
+        ``g -> dict(label -> array)`` measuring distance from the group (see
+        :meth:`LieGroup.defects`); defaults to invertibility only.
+    quadratic : bool
+        Whether the Cayley map takes the algebra into the group.
+    exact_dexpinv : bool
+        If False (the default), integrators of order ``p`` truncate the ``dexpinv``
+        series at ``ad_u^(p-2)`` (enough for order ``p``, REFERENCES 1.2) instead of
+        summing it to round-off; ``dexpinv(u, v)`` itself always sums to round-off.
+    """
+
+    def __init__(self, basis, name="G", defects=None, quadratic=False, exact_dexpinv=False):
+        basis = np.asarray(basis, dtype=float)
+        if basis.ndim != 3 or basis.shape[1] != basis.shape[2]:
+            raise ValueError(f"basis must have shape (dim, n, n); got {basis.shape}")
+        self.basis = basis
+        self.dim, self.n = basis.shape[0], basis.shape[1]
+        flat = basis.reshape(self.dim, -1)
+        if np.linalg.matrix_rank(flat) != self.dim:
+            raise ValueError("basis matrices are linearly dependent")
+        self._dual = np.linalg.pinv(flat)  # (n*n, dim): vee(X) = X.flat @ dual
+        self.name = name
+        self._defects = defects
+        self.quadratic = quadratic
+        self.exact_dexpinv = exact_dexpinv
+        C = np.empty((self.dim, self.dim, self.dim))
+        for i, j in itertools.product(range(self.dim), repeat=2):
+            comm = basis[i] @ basis[j] - basis[j] @ basis[i]
+            C[i, j] = comm.reshape(-1) @ self._dual
+            if not np.allclose(np.einsum("k,kab->ab", C[i, j], basis), comm, atol=1e-12):
+                raise ValueError("basis does not span a Lie algebra: a commutator leaves its span")
+        self.structure_constants = C
+
+    def hat(self, v):
+        return np.einsum("...i,iab->...ab", np.asarray(v, dtype=float), self.basis)
+
+    def vee(self, X):
+        X = np.asarray(X, dtype=float)
+        return X.reshape(X.shape[:-2] + (self.n * self.n,)) @ self._dual
+
+    def exp(self, v):
+        return _batched(scipy.linalg.expm, self.hat(v))
+
+    def log(self, g):
+        def principal_log(m):
+            return np.real(scipy.linalg.logm(m))
+
+        return self.vee(_batched(principal_log, np.asarray(g, dtype=float)))
+
+    def ad(self, u):
+        # ad(u)[k, j] = sum_i u_i C[i, j, k]
+        return np.einsum("...i,ijk->...kj", np.asarray(u, dtype=float), self.structure_constants)
+
+    def bracket(self, a, b):
+        return np.einsum("...i,...j,ijk->...k", np.asarray(a, float), np.asarray(b, float),
+                         self.structure_constants)
+
+    def defects(self, g):
+        if self._defects is None:
+            return super().defects(g)
+        return self._defects(np.asarray(g, dtype=float))
+
+
+def _batched(fn, mats):
+    """Apply a function of one square matrix over leading axes."""
+    flat = mats.reshape((-1,) + mats.shape[-2:])
+    return np.stack([fn(m) for m in flat]).reshape(mats.shape)
+
+
+def _unit(n, i, j):
+    e = np.zeros((n, n))
+    e[i, j] = 1.0
+    return e
+
+
+def GL(n: int) -> MatrixGroup:
+    """General linear group ``GL(n)``; algebra basis ``E_ij`` in row-major order."""
+    basis = [_unit(n, i, j) for i in range(n) for j in range(n)]
+    return MatrixGroup(basis, name=f"GL({n})")
+
+
+def SO(n: int) -> MatrixGroup:
+    """Special orthogonal group ``SO(n)``.
+
+    The basis is ``E_ij - E_ji`` for ``i < j`` except for ``n = 3``, where it is the
+    cross-product basis of :class:`lieflow.SO3` (``hat(w) v = w x v``), so the two
+    implementations share coordinates.
+    """
+    if n == 3:
+        basis = [_unit(3, 2, 1) - _unit(3, 1, 2), _unit(3, 0, 2) - _unit(3, 2, 0),
+                 _unit(3, 1, 0) - _unit(3, 0, 1)]
+    else:
+        basis = [_unit(n, j, i) - _unit(n, i, j) for i in range(n) for j in range(i + 1, n)]
+    return MatrixGroup(basis, name=f"SO({n})", defects=orthogonality_defects, quadratic=True)
+
+
+def SL(n: int) -> MatrixGroup:
+    """Special linear group ``SL(n)``: off-diagonal ``E_ij`` then ``E_ii - E_nn``."""
+    basis = [_unit(n, i, j) for i in range(n) for j in range(n) if i != j]
+    basis += [_unit(n, i, i) - _unit(n, n - 1, n - 1) for i in range(n - 1)]
+    return MatrixGroup(basis, name=f"SL({n})", defects=_det_defect)
+
+
+def orthogonality_defects(R):
+    """``||R^T R - I||`` (Frobenius) and ``|det R - 1|`` for ``(..., n, n)`` matrices."""
+    R = np.asarray(R, dtype=float)
+    eye = np.eye(R.shape[-1])
+    return {
+        "||R^T R - I||": np.linalg.norm(np.swapaxes(R, -1, -2) @ R - eye, axis=(-2, -1)),
+        "|det R - 1|": np.abs(np.linalg.det(R) - 1.0),
+    }
+
+
+def _det_defect(g):
+    return {"|det g - 1|": np.abs(np.linalg.det(g) - 1.0)}

@@ -1,0 +1,149 @@
+"""Direct products ``G_1 x G_2 x ...`` of matrix Lie groups, as block-diagonal matrices.
+
+Every operation acts factor by factor and calls the factors' own functions, so their
+closed forms (``exp``, ``log``, ``dexp``, ``dexpinv``, ``Ad``, ...) carry over unchanged.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._backend import asarray, namespace
+from .base import LieGroup
+
+
+class DirectProduct(LieGroup):
+    """The direct product of the groups ``factors``.
+
+    Shapes: an element is ``diag(g_1, g_2, ...)``, ``(..., n, n)`` with
+    ``n = sum n_i``; an algebra vector is the concatenation ``(v_1, v_2, ...)``,
+    ``(..., dim)`` with ``dim = sum dim_i``. Use :meth:`split` / :meth:`join` to go
+    between an element and its factors, :meth:`split_vector` / :meth:`join_vector`
+    for algebra vectors.
+
+    Parameters
+    ----------
+    *factors : LieGroup
+        Two or more groups.
+    """
+
+    def __init__(self, *factors: LieGroup):
+        if len(factors) < 2:
+            raise ValueError(f"DirectProduct needs at least two factors; got {len(factors)}")
+        for G in factors:
+            if not isinstance(G, LieGroup):
+                raise TypeError(f"DirectProduct factors must be LieGroup instances; got {G!r}")
+        self.factors = tuple(factors)
+        self.name = " x ".join(G.name for G in factors)
+        self.dim = sum(G.dim for G in factors)
+        self.n = sum(G.n for G in factors)
+        self.quadratic = all(G.quadratic for G in factors)
+        self.exact_dexpinv = all(G.exact_dexpinv for G in factors)
+        self._dim_offsets = np.cumsum([0] + [G.dim for G in factors])
+        self._n_offsets = np.cumsum([0] + [G.n for G in factors])
+
+    # --- between the product and its factors -------------------------------------
+    def split_vector(self, v):
+        """``(..., dim)`` -> list of the factors' algebra vectors ``(..., dim_i)``."""
+        v = asarray(v)
+        o = self._dim_offsets
+        return [v[..., o[i]:o[i + 1]] for i in range(len(self.factors))]
+
+    def join_vector(self, parts):
+        """Inverse of :meth:`split_vector`: concatenate ``(..., dim_i)`` vectors."""
+        xp = namespace(*parts)
+        parts = [asarray(p, xp) for p in parts]
+        shape = np.broadcast_shapes(*(p.shape[:-1] for p in parts))
+        return xp.concatenate([xp.broadcast_to(p, shape + p.shape[-1:]) for p in parts], axis=-1)
+
+    def split(self, g):
+        """``(..., n, n)`` -> list of the diagonal blocks ``(..., n_i, n_i)``."""
+        g = asarray(g)
+        o = self._n_offsets
+        return [g[..., o[i]:o[i + 1], o[i]:o[i + 1]] for i in range(len(self.factors))]
+
+    def join(self, blocks):
+        """Inverse of :meth:`split`: the block-diagonal matrix ``diag(g_1, g_2, ...)``."""
+        k = len(blocks)
+        return block_matrix([[blocks[i] if i == j else None for j in range(k)] for i in range(k)])
+
+    # --- required -----------------------------------------------------------------
+    def hat(self, v):
+        return self.join([G.hat(p) for G, p in zip(self.factors, self.split_vector(v))])
+
+    def vee(self, X):
+        return self.join_vector([G.vee(b) for G, b in zip(self.factors, self.split(X))])
+
+    def exp(self, v):
+        return self.join([G.exp(p) for G, p in zip(self.factors, self.split_vector(v))])
+
+    def log(self, g):
+        return self.join_vector([G.log(b) for G, b in zip(self.factors, self.split(g))])
+
+    # --- group operations ---------------------------------------------------------
+    def compose(self, a, b):
+        return self.join([G.compose(x, y) for G, x, y in zip(self.factors, self.split(a),
+                                                            self.split(b))])
+
+    def inverse(self, a):
+        return self.join([G.inverse(x) for G, x in zip(self.factors, self.split(a))])
+
+    def defects(self, g):
+        """Each factor's defects of its diagonal block, and the size of the off-diagonal part."""
+        g = np.asarray(g, dtype=float)
+        out = {}
+        for i, (G, block) in enumerate(zip(self.factors, self.split(g))):
+            for label, value in G.defects(block).items():
+                out[f"factor {i} ({G.name}): {label}"] = value
+        off = g - self.join(self.split(g))
+        out["||off-diagonal blocks||"] = np.linalg.norm(off, axis=(-2, -1))
+        return out
+
+    # --- adjoint representations --------------------------------------------------
+    def Ad(self, g, v):
+        return self.join_vector([G.Ad(x, p) for G, x, p in zip(self.factors, self.split(g),
+                                                             self.split_vector(v))])
+
+    def Ad_matrix(self, g):
+        return self.join([G.Ad_matrix(x) for G, x in zip(self.factors, self.split(g))])
+
+    def ad(self, u):
+        return self.join([G.ad(p) for G, p in zip(self.factors, self.split_vector(u))])
+
+    def bracket(self, a, b):
+        return self.join_vector([G.bracket(x, y) for G, x, y in zip(
+            self.factors, self.split_vector(a), self.split_vector(b))])
+
+    # --- derivative of exp --------------------------------------------------------
+    def _dexp_right(self, u, v):
+        return self.join_vector([G.dexp(x, y, "right") for G, x, y in zip(
+            self.factors, self.split_vector(u), self.split_vector(v))])
+
+    def _dexpinv_right(self, u, v):
+        return self.join_vector([G.dexpinv(x, y, "right") for G, x, y in zip(
+            self.factors, self.split_vector(u), self.split_vector(v))])
+
+
+def block_matrix(rows):
+    """Assemble a batched block matrix from a nested list of ``(..., r_i, c_j)`` blocks.
+
+    ``None`` stands for a zero block; its size is read from the other blocks of its
+    block row and column. Leading axes broadcast. Builds the result by concatenation
+    (no in-place writes), in the namespace of the blocks.
+    """
+    given = [b for row in rows for b in row if b is not None]
+    xp = namespace(*given)
+    given = [asarray(b, xp) for b in given]
+    batch = np.broadcast_shapes(*(b.shape[:-2] for b in given))
+    heights = [next(asarray(b).shape[-2] for b in row if b is not None) for row in rows]
+    widths = [next(asarray(row[j]).shape[-1] for row in rows if row[j] is not None)
+              for j in range(len(rows[0]))]
+
+    def full(b, h, w):
+        if b is None:
+            return xp.zeros(batch + (h, w))
+        return xp.broadcast_to(asarray(b, xp), batch + (h, w))
+
+    return xp.concatenate(
+        [xp.concatenate([full(b, h, w) for b, w in zip(row, widths)], axis=-1)
+         for row, h in zip(rows, heights)], axis=-2)

@@ -1,0 +1,92 @@
+"""The vector space ``R^n`` as an abelian matrix Lie group, in homogeneous form.
+
+The element for the point ``x`` is ``[[I, x], [0, 1]]`` (``(n+1, n+1)``), its algebra
+vector is ``x`` itself, and the group law is addition: ``exp(x) exp(y) = exp(x + y)``.
+It is the translation part of ``SE(n)`` and lets vector-space states join a
+:class:`~lieflow.groups.product.DirectProduct` with a curved group.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._backend import asarray, namespace
+from .base import LieGroup
+
+
+class Rn(LieGroup):
+    """``R^n`` under addition.
+
+    Shapes: elements ``(..., n+1, n+1)``, algebra vectors ``(..., n)``, ``dim = n``.
+    ``exp`` and ``log`` are the maps between a point ``x`` and its element; the
+    bracket is zero, so ``Ad``, ``dexp`` and ``dexpinv`` are identities.
+
+    Parameters
+    ----------
+    n : int
+        Dimension of the space.
+    """
+
+    #: hat(x)^2 = 0, so the Cayley map equals exp and lands in the group.
+    quadratic = True
+
+    def __init__(self, n: int):
+        if int(n) != n or n < 1:
+            raise ValueError(f"Rn needs a positive integer dimension; got {n!r}")
+        self.dim = int(n)
+        self.n = int(n) + 1
+        self.name = f"R^{self.dim}"
+
+    def hat(self, v):
+        xp = namespace(v)
+        v = asarray(v, xp)
+        batch = v.shape[:-1]
+        top = xp.concatenate([xp.zeros(batch + (self.dim, self.dim)), v[..., :, None]], axis=-1)
+        return xp.concatenate([top, xp.zeros(batch + (1, self.n))], axis=-2)
+
+    def vee(self, X):
+        return asarray(X)[..., : self.dim, self.dim]
+
+    def exp(self, v):
+        # hat(x)^2 = 0: the exponential series stops after the linear term
+        return self.hat(v) + _eye(self.n, v)
+
+    def log(self, g):
+        return self.vee(g)
+
+    def inverse(self, a):
+        xp = namespace(a)
+        return 2.0 * _eye(self.n, a) - asarray(a, xp)  # [[I, -x], [0, 1]]
+
+    def defects(self, g):
+        g = np.asarray(g, dtype=float)
+        eye = np.eye(self.dim)
+        bottom = np.eye(self.n)[-1]
+        return {
+            "||upper-left block - I||": np.linalg.norm(g[..., : self.dim, : self.dim] - eye,
+                                                      axis=(-2, -1)),
+            "||last row - (0, .., 0, 1)||": np.linalg.norm(g[..., -1, :] - bottom, axis=-1),
+        }
+
+    def Ad(self, g, v):
+        xp = namespace(g, v)
+        return asarray(v, xp) + 0.0 * self.vee(g)  # broadcast like the generic Ad
+
+    def ad(self, u):
+        xp = namespace(u)
+        return xp.zeros(asarray(u, xp).shape[:-1] + (self.dim, self.dim))
+
+    def bracket(self, a, b):
+        xp = namespace(a, b)
+        return 0.0 * (asarray(a, xp) + asarray(b, xp))
+
+    def _dexp_right(self, u, v):
+        return asarray(v, namespace(u, v)) + 0.0 * u
+
+    def _dexpinv_right(self, u, v):
+        return self._dexp_right(u, v)
+
+
+def _eye(n, like):
+    """``n x n`` identity in the namespace of ``like``."""
+    return namespace(like).eye(n)

@@ -1,0 +1,150 @@
+"""SE(3) in closed form: ``exp``/``log`` through SO(3), and the seed note's closed-form
+``dexp``/``dexpinv`` (appendix G with ERRATA 7 and 8)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._backend import asarray, assemble, components, kernel_namespace, namespace
+from . import _coefficients as coef
+from .se2 import _RigidMotions
+from .so3 import (SO3, cross, cross_components, dot_components, exp_components,
+                  hat_components, rodrigues_components)
+
+# hat(w) = w[..., _HAT_INDEX] * _HAT_SIGN for a 3-vector w
+_HAT_INDEX = np.array([[0, 2, 1], [2, 0, 0], [1, 0, 0]])
+_HAT_SIGN = np.array([[0.0, -1.0, 1.0], [1.0, 0.0, -1.0], [-1.0, 1.0, 0.0]])
+# ad(x) = [[hat(omega), hat(rho)], [0, hat(omega)]] as one gather
+_AD_INDEX = np.block([[_HAT_INDEX + 3, _HAT_INDEX], [_HAT_INDEX, _HAT_INDEX + 3]])
+_AD_SIGN = np.block([[_HAT_SIGN, _HAT_SIGN], [np.zeros((3, 3)), _HAT_SIGN]])
+
+
+def _pose_components(R, p):
+    """The entries of ``[[R, p], [0, 1]]`` row by row, from those of ``R`` (row by row) and ``p``."""
+    return [R[0], R[1], R[2], p[0], R[3], R[4], R[5], p[1], R[6], R[7], R[8], p[2],
+            0.0, 0.0, 0.0, 1.0]
+
+
+def _q_components(rho, omega, y, a, b, c, d):
+    """``Q y``, the upper-right block of ``dexp_{x,right}`` applied to ``y``, on components.
+
+    ``Q = a V + b (W V + V W) + (omega . rho) (-c W + d W^2)`` with ``V = hat(rho)``,
+    ``W = hat(omega)`` and the scalars of :mod:`._coefficients` at ``t = |omega|``
+    (scalars or arrays of the batch shape):
+    ``a = (1-cos t)/t^2`` (the seed's ``-a_theta``), ``b = (t-sin t)/t^3``,
+    ``c = se3_c``, ``d = se3_d``. This is the seed note's appendix G form with ERRATA 7;
+    it equals Barfoot's ``Q = V/2 + B (WV + VW + WVW) + C (WWV + VWW - 3 WVW)
+    + D (WVWW + WWVW)`` through ``W V W = -(omega . rho) W`` and
+    ``W^2 V + V W^2 = -t^2 V - (omega . rho) W``.
+    """
+    wy = cross_components(omega, y)
+    ry = cross_components(rho, y)
+    wry = cross_components(omega, ry)
+    rwy = cross_components(rho, wy)
+    wwy = cross_components(omega, wy)
+    k = dot_components(omega, rho)
+    kd, kc = k * d, k * c
+    return [a * ry[i] + b * (wry[i] + rwy[i]) + (kd * wwy[i] - kc * wy[i]) for i in range(3)]
+
+
+class _SE3(_RigidMotions):
+    """Rigid motions SE(3), ``dim = 6``, ``n = 4``.
+
+    Algebra vectors are ``x = (rho, omega)``, translation first (Barfoot's and manif's
+    ordering, and the seed note's block layout), with
+    ``hat(x) = [[hat(omega), rho], [0, 0]]``; elements are ``[[R, p], [0, 1]]``.
+
+    * ``exp(x) = [[exp(omega), J_l(omega) rho], [0, 1]]`` with ``J_l`` the SO(3)
+      ``dexp_right``; ``log(g) = (J_l(phi)^{-1} p, phi)``, ``phi = SO3.log(R)``, regular
+      up to and at angle pi;
+    * ``ad_x = [[W, V], [0, W]]`` (``W = hat(omega)``, ``V = hat(rho)``),
+      ``Ad_g = [[R, hat(p) R], [0, R]]``;
+    * ``dexp_{x,right} = sum_k ad_x^k/(k+1)! = [[J_l, Q], [0, J_l]]`` (seed appendix G,
+      ERRATA 7; ``Q`` in :func:`_q_components`), ``dexpinv_{x,right}`` its block inverse
+      ``[[J_l^{-1}, -J_l^{-1} Q J_l^{-1}], [0, J_l^{-1}]]`` (ERRATA 8: minus sign).
+    """
+
+    name = "SE(3)"
+    dim = 6
+    n = 4
+    rotations = SO3
+
+    def hat(self, x):
+        xp = kernel_namespace(x)
+        x = components(x, xp)
+        return assemble(_pose_components(hat_components(x[3:]), x[:3])[:12] + [0.0] * 4, xp, (4, 4))
+
+    def vee(self, X):
+        xp = namespace(X)
+        X = asarray(X, xp)
+        return xp.concatenate([X[..., :3, 3], SO3.vee(X[..., :3, :3])], axis=-1)
+
+    def exp(self, x):
+        xp = kernel_namespace(x)
+        x = components(x, xp)
+        rho, omega = x[:3], x[3:]
+        t2 = dot_components(omega, omega)
+        p = rodrigues_components(omega, rho, coef.one_minus_cos(t2), coef.t_minus_sin(t2))
+        return assemble(_pose_components(exp_components(omega), p), xp, (4, 4))
+
+    def log(self, g):
+        xp = namespace(g)
+        R, p = self._split(asarray(g, xp))
+        phi = SO3.log(R)
+        return xp.concatenate([SO3._dexpinv_right(phi, p), phi], axis=-1)
+
+    def Ad(self, g, x):
+        xp = namespace(g, x)
+        R, p = self._split(asarray(g, xp))
+        x = asarray(x, xp)
+        R_omega = xp.matmul(R, x[..., 3:, None])[..., 0]
+        R_rho = xp.matmul(R, x[..., :3, None])[..., 0]
+        return xp.concatenate([R_rho + cross(p, R_omega), R_omega], axis=-1)
+
+    def Ad_matrix(self, g):
+        xp = namespace(g)
+        R, p = self._split(asarray(g, xp))
+        top = xp.concatenate([R, xp.matmul(SO3.hat(p), R)], axis=-1)
+        bottom = xp.concatenate([xp.zeros_like(R), R], axis=-1)
+        return xp.concatenate([top, bottom], axis=-2)
+
+    def ad(self, x):
+        xp = namespace(x)
+        return asarray(x, xp)[..., _AD_INDEX] * _AD_SIGN
+
+    def bracket(self, x, y):
+        xp = kernel_namespace(x, y)
+        x, y = components(x, xp), components(y, xp)
+        rho1, omega1, rho2, omega2 = x[:3], x[3:], y[:3], y[3:]
+        wr, rw = cross_components(omega1, rho2), cross_components(rho1, omega2)
+        return assemble([wr[0] + rw[0], wr[1] + rw[1], wr[2] + rw[2]]
+                        + cross_components(omega1, omega2), xp)
+
+    def _dexp_right(self, x, y):
+        xp = kernel_namespace(x, y)
+        x, y = components(x, xp), components(y, xp)
+        rho, omega, y_rho, y_omega = x[:3], x[3:], y[:3], y[3:]
+        t2 = dot_components(omega, omega)
+        a, b, c, d = (coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
+                      coef.se3_d(t2))
+        top = rodrigues_components(omega, y_rho, a, b)
+        q = _q_components(rho, omega, y_omega, a, b, c, d)
+        return assemble([top[0] + q[0], top[1] + q[1], top[2] + q[2]]
+                        + rodrigues_components(omega, y_omega, a, b), xp)
+
+    def _dexpinv_right(self, x, y):
+        xp = kernel_namespace(x, y)
+        x, y = components(x, xp), components(y, xp)
+        rho, omega, y_rho, y_omega = x[:3], x[3:], y[:3], y[3:]
+        t2 = dot_components(omega, omega)
+        g, a, b, c, d = (coef.half_cot(t2), coef.one_minus_cos(t2), coef.t_minus_sin(t2),
+                         coef.se3_c(t2), coef.se3_d(t2))
+        bottom = rodrigues_components(omega, y_omega, -0.5, g)  # J_l^{-1} y_omega
+        q = _q_components(rho, omega, bottom, a, b, c, d)
+        top = rodrigues_components(omega, [y_rho[0] - q[0], y_rho[1] - q[1], y_rho[2] - q[2]],
+                                   -0.5, g)
+        return assemble(top + bottom, xp)
+
+
+#: Rigid motions SE(3) (module-level singleton).
+SE3 = _SE3()

@@ -1,0 +1,187 @@
+"""SO(3) in closed form: Rodrigues ``exp``, quaternion ``log`` exact up to angle pi,
+and the closed-form ``dexp``/``dexpinv`` of the seed note (appendix F)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._backend import asarray, assemble, components, kernel_namespace, namespace
+from . import _coefficients as coef
+from .base import LieGroup
+from .matrix import orthogonality_defects
+
+# vee(W) = (W21, W02, W10) - (W12, W20, W01), halved
+_VEE_ROW = np.array([2, 0, 1])
+_VEE_COL = np.array([1, 2, 0])
+# The symmetric 4 q q^T of the unit quaternion q = (w, x, y, z) of R has ten distinct
+# entries, SO3.log's ``terms`` = (1 + tr R, 4 w (x, y, z) = vee(R - R^T) * 2,
+# 1 + 2 diag(R) - tr R = 4 (x^2, y^2, z^2), 4 (xy, xz, yz) = R + R^T off the diagonal);
+# entry [i, j] of 4 q q^T is terms[_QUAT_INDEX[i, j]] (Shepperd 1978).
+_QUAT_INDEX = np.array([[0, 1, 2, 3], [1, 4, 7, 8], [2, 7, 5, 9], [3, 8, 9, 6]])
+_QUAT_DIAGONAL = np.array([0, 4, 5, 6])
+_UPPER_ROW = np.array([0, 0, 1])
+_UPPER_COL = np.array([1, 2, 2])
+
+
+# The kernels below are written on components (lieflow._backend.components): lists of
+# three floats for one vector, three arrays ``x[..., i]`` otherwise; one copy of each
+# formula serves NumPy scalars, NumPy batches and JAX.
+
+
+def cross_components(a, b):
+    """``a x b`` on components."""
+    a0, a1, a2 = a
+    b0, b1, b2 = b
+    return [a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0]
+
+
+def dot_components(a, b):
+    """``a . b`` on components."""
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+
+
+def rodrigues_components(u, v, c1, c2):
+    """``v + c1 u x v + c2 u x (u x v)``, i.e. ``(I + c1 U + c2 U^2) v`` with ``U = hat(u)``,
+    on components.
+
+    The common shape of ``exp(u) v`` (``c1 = sin t/t``, ``c2 = (1-cos t)/t^2``),
+    ``J_l(u) v`` and ``J_l(u)^{-1} v``; ``c1`` and ``c2`` are scalars or arrays of the
+    batch shape ``(...)``.
+    """
+    uv = cross_components(u, v)
+    uuv = cross_components(u, uv)
+    return [v[0] + c1 * uv[0] + c2 * uuv[0], v[1] + c1 * uv[1] + c2 * uuv[1],
+            v[2] + c1 * uv[2] + c2 * uuv[2]]
+
+
+def hat_components(w):
+    """The entries of ``hat(w)``, row by row."""
+    x, y, z = w
+    return [0.0, -z, y, z, 0.0, -x, -y, x, 0.0]
+
+
+def exp_components(w):
+    """The entries of ``exp(w) = I + s W + a W^2`` row by row, ``s = sin t/t``,
+    ``a = (1-cos t)/t^2``, ``t = |w|``, through ``W^2 = w w^T - t^2 I``."""
+    x, y, z = w
+    t2 = x * x + y * y + z * z
+    s, a = coef.sinc(t2), coef.one_minus_cos(t2)
+    c = 1.0 - a * t2  # cos t
+    ax, ay, az = a * x, a * y, a * z
+    sx, sy, sz = s * x, s * y, s * z
+    axy, axz, ayz = ax * y, ax * z, ay * z
+    return [c + ax * x, axy - sz, axz + sy,
+            axy + sz, c + ay * y, ayz - sx,
+            axz - sy, ayz + sx, c + az * z]
+
+
+def cross(a, b):
+    """Cross product over the last axis, ``(..., 3), (..., 3) -> (...., 3)`` (broadcasting)."""
+    xp = kernel_namespace(a, b)
+    return assemble(cross_components(components(a, xp), components(b, xp)), xp)
+
+
+def dot(a, b):
+    """Dot product over the last axis, ``(..., k), (..., k) -> (...)``."""
+    return (a * b).sum(axis=-1)
+
+
+class _SO3(LieGroup):
+    """The rotation group SO(3), ``dim = 3``, ``n = 3``.
+
+    Algebra vectors ``w`` (shape ``(..., 3)``) are angular velocities in the
+    cross-product basis, ``hat(w) v = w x v``; the bracket is the cross product,
+    ``Ad_R w = R w`` and ``ad_w = hat(w)``. With ``t = |w|``:
+
+    * ``exp(w) = I + sin t/t W + (1-cos t)/t^2 W^2`` (Rodrigues);
+    * ``dexp_{w,right} = J_l(w) = I + (1-cos t)/t^2 W + (t-sin t)/t^3 W^2``
+      (seed note appendix F; REFERENCES 6.1), ``dexp_{w,left} = J_l(-w)``;
+    * ``dexpinv_{w,right} = J_l(w)^{-1} = I - W/2 + g(t) W^2``,
+      ``g = (1 - (t/2) cot(t/2))/t^2``, regular for ``t < 2 pi``;
+    * ``log(R)``: the quaternion of ``R`` from its largest pivot (Shepperd 1978), then
+      ``2 atan2(|v|, |w|)`` times the axis (Hertzberg et al. 2011), which is accurate to
+      round-off up to and at angle pi (the naive ``acos`` formula is off by 5.6e-4 at
+      ``pi - 1e-6``, REFERENCES 6.1); at exactly pi it returns one of the two answers.
+
+    The scalar coefficients come from :mod:`lieflow.groups._coefficients`.
+    """
+
+    name = "SO(3)"
+    dim = 3
+    n = 3
+    quadratic = True
+
+    def hat(self, w):
+        xp = kernel_namespace(w)
+        return assemble(hat_components(components(w, xp)), xp, (3, 3))
+
+    def vee(self, W):
+        # the skew part's coordinates: the least-squares vee, as in MatrixGroup
+        W = asarray(W)
+        return 0.5 * (W[..., _VEE_ROW, _VEE_COL] - W[..., _VEE_COL, _VEE_ROW])
+
+    def exp(self, w):
+        xp = kernel_namespace(w)
+        return assemble(exp_components(components(w, xp)), xp, (3, 3))
+
+    def log(self, R):
+        xp = namespace(R)
+        R = asarray(R, xp)
+        diagonal = xp.diagonal(R, axis1=-2, axis2=-1)
+        trace = diagonal.sum(axis=-1, keepdims=True)
+        terms = xp.concatenate([
+            1.0 + trace,
+            R[..., _VEE_ROW, _VEE_COL] - R[..., _VEE_COL, _VEE_ROW],
+            1.0 + 2.0 * diagonal - trace,
+            R[..., _UPPER_ROW, _UPPER_COL] + R[..., _UPPER_COL, _UPPER_ROW]], axis=-1)
+        pivot = xp.argmax(terms[..., _QUAT_DIAGONAL], axis=-1)
+        # row i of 4 q q^T is 4 q_i q; the largest diagonal has 4 q_i^2 >= 1, so that
+        # row gives q (up to scale) without cancellation
+        rows = xp.asarray(_QUAT_INDEX)[pivot]
+        q = xp.take_along_axis(terms, rows, axis=-1)
+        scalar = q[..., 0]
+        # q and -q are the same rotation: take scalar >= 0 so the angle is in [0, pi]
+        axis = xp.where((scalar < 0.0)[..., None], -q[..., 1:], q[..., 1:])
+        # |axis| with a where on both sides, so that the gradient at the identity is not
+        # 0 * inf (sqrt' at 0); the coefficient below is even, so zero is its right slope
+        sin_half2 = dot(axis, axis)
+        at_identity = sin_half2 == 0.0
+        sin_half = xp.where(at_identity, 0.0, xp.sqrt(xp.where(at_identity, 1.0, sin_half2)))
+        half = xp.arctan2(sin_half, xp.abs(scalar))
+        # phi = 2 half * axis / |axis|; |axis| = |q| sin(half), so this is regular at 0
+        norm_q = xp.sqrt(sin_half * sin_half + scalar * scalar)
+        return axis * (2.0 / (norm_q * coef.sinc(half * half)))[..., None]
+
+    def inverse(self, R):
+        return namespace(R).swapaxes(R, -1, -2)
+
+    def defects(self, R):
+        return orthogonality_defects(R)
+
+    def Ad(self, R, w):
+        xp = namespace(R, w)
+        return xp.matmul(R, asarray(w, xp)[..., None])[..., 0]
+
+    def Ad_matrix(self, R):
+        return asarray(R) + 0.0  # a fresh array, not a view of the caller's
+
+    def ad(self, w):
+        return self.hat(w)
+
+    def bracket(self, a, b):
+        return cross(a, b)
+
+    def _dexp_right(self, u, v):
+        xp = kernel_namespace(u, v)
+        u, v = components(u, xp), components(v, xp)
+        t2 = dot_components(u, u)
+        return assemble(rodrigues_components(u, v, coef.one_minus_cos(t2), coef.t_minus_sin(t2)), xp)
+
+    def _dexpinv_right(self, u, v):
+        xp = kernel_namespace(u, v)
+        u, v = components(u, xp), components(v, xp)
+        return assemble(rodrigues_components(u, v, -0.5, coef.half_cot(dot_components(u, u))), xp)
+
+
+#: The rotation group SO(3) (module-level singleton).
+SO3 = _SO3()

@@ -1,0 +1,101 @@
+"""Runge-Kutta-Munthe-Kaas methods: any explicit tableau, and the optimised RKMK4.
+
+RKMK (Munthe-Kaas 1998; seed Algorithm 1 with ERRATA 2-3) integrates the algebra ODE
+``u' = dexpinv_u(xi(t, phi(u) y0))`` with a classical RK method over one step and maps
+the result to the manifold::
+
+    U_i = h sum_{j<i} a_ij K_j,   K_i = dexpinv_{U_i}(xi(t + c_i h, phi(U_i) y0)),
+    y1  = phi(h sum_i b_i K_i) y0.
+
+With a closed-form group ``dexpinv`` is exact; for a group whose ``dexpinv`` is a
+series the method truncates it at ``ad^(p-2)``, which keeps order ``p``
+(REFERENCES 1.2).
+"""
+
+from __future__ import annotations
+
+from .base import Method, linear_combination, nonzero
+from .tableau import ButcherTableau
+
+
+class RKMK(Method):
+    """RKMK method from an explicit :class:`ButcherTableau`; order = the tableau's.
+
+    Accepts every action and both exponential and Cayley coordinates.
+    """
+
+    exp_only = False
+
+    def __init__(self, tableau: ButcherTableau, name: str | None = None):
+        if not isinstance(tableau, ButcherTableau):
+            raise TypeError(f"RKMK needs a ButcherTableau; got {tableau!r}")
+        self.tableau = tableau
+        self.name = name or f"rkmk_{tableau.name}"
+        self.order = tableau.order
+        self.stages = tableau.stages
+        self._rows = [nonzero(tableau.a[i]) for i in range(self.stages)]
+        self._weights = nonzero(tableau.b)
+        moved = sum(1 for r in self._rows if r)
+        self.fevals = self.stages
+        self.exponentials = moved + 1
+        self.commutators = 0
+        self.dexpinvs = moved  # one (closed-form or truncated-series) dexpinv per moved stage
+
+    def describe(self):
+        return dict(super().describe(), dexpinv=self.dexpinvs)
+
+    def _truncation(self, system):
+        return None if system.group.exact_dexpinv else max(self.order - 2, 0)
+
+    def stage_derivatives(self, system, t, y, h, f0=None):
+        """One step's stage derivatives ``K_i`` in the algebra.
+
+        ``f0``, if given, is ``xi(t, y)`` already known (first-same-as-last). Returns
+        ``(K, Y_s, F_s)``: the list of ``K_i``, and the last stage's point and
+        generator value (for FSAL tableaux ``Y_s`` is the new point ``y1``).
+        """
+        a, c = self.tableau.a, self.tableau.c
+        q = self._truncation(system)
+        K = []
+        for i, row in enumerate(self._rows):
+            if not row:
+                Y = y
+                F = f0 if (i == 0 and f0 is not None) else system.f(t + c[i] * h, y)
+                K.append(F)
+                continue
+            U = h * linear_combination(a[i], K, row)
+            Y = system.move(U, y)
+            F = system.f(t + c[i] * h, Y)
+            K.append(system.dinv(U, F, q))
+        return K, Y, F
+
+    def step(self, system, t, y, h):
+        K = self.stage_derivatives(system, t, y, h)[0]
+        V = h * linear_combination(self.tableau.b, K, self._weights)
+        return system.move(V, y), None, {"nfev": self.fevals}
+
+
+class RKMK4Optimised(Method):
+    """Munthe-Kaas and Owren's RKMK4 with two commutators per step.
+
+    ``F_i = h xi(...)``; with ``s`` the action's bracket sign (``-1`` for
+    ``y <- exp(v) y``, ``+1`` for ``y <- y exp(v)``; ERRATA 5)::
+
+        F2 = h xi(t + h/2, exp(F1/2) y),  F3 = h xi(t + h/2, exp(F2/2 + s [F1, F2]/8) y),
+        F4 = h xi(t + h, exp(F3) y),      y1 = exp((F1 + 2F2 + 2F3 + F4)/6 + s [F1, F4]/12) y.
+
+    H. Munthe-Kaas, B. Owren, Phil. Trans. R. Soc. A 357 (1999) 957-981; seed
+    Algorithms 3-4 with the signs of ERRATA 5.
+    """
+
+    name = "rkmk4_opt"
+    order, stages, fevals, exponentials, commutators = 4, 4, 4, 4, 2
+
+    def step(self, system, t, y, h):
+        s = system.bracket_sign
+        F1 = h * system.f(t, y)
+        F2 = h * system.f(t + h / 2, system.move(F1 / 2, y))
+        F3 = h * system.f(t + h / 2, system.move(F2 / 2 + (s / 8) * system.bracket(F1, F2), y))
+        F4 = h * system.f(t + h, system.move(F3, y))
+        V = (F1 + 2 * F2 + 2 * F3 + F4) / 6 + (s / 12) * system.bracket(F1, F4)
+        return system.move(V, y), None, {"nfev": 4}

@@ -1,0 +1,78 @@
+"""Curved, time- and state-dependent test problems with DOP853 references.
+
+A constant or merely time-dependent generator makes many Lie methods exact or hides
+stage-ordering bugs (REFERENCES 2.2), so every field here depends on both ``t`` and
+the state. References: SciPy DOP853 at rtol = atol = 1e-13 on the embedded system.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+import lieflow as lf
+
+
+@dataclass(frozen=True)
+class Problem:
+    name: str
+    generator: object
+    y0: np.ndarray
+    action: object
+    t1: float
+
+    @functools.cached_property
+    def reference(self) -> np.ndarray:
+        """Final state by DOP853 (rtol = atol = 1e-13) on the embedding."""
+        shape = self.y0.shape
+
+        def rhs(t, z):
+            y = z.reshape(shape)
+            return np.asarray(self.action.velocity(self.generator(t, y), y)).ravel()
+
+        sol = solve_ivp(rhs, (0.0, self.t1), self.y0.ravel(), method="DOP853", rtol=1e-13, atol=1e-13)
+        assert sol.success
+        return sol.y[:, -1].reshape(shape)
+
+
+def _so3_left(t, R):
+    # y' = hat(xi) y with xi built from entries of R and t: curved and non-autonomous
+    return np.array([np.sin(t) + R[2, 1], 0.7 * np.cos(2 * t) * R[0, 2] + 0.3, 1.0 + R[1, 0] ** 2])
+
+
+def _se3_right(t, g):
+    R, p = g[:3, :3], g[:3, 3]
+    rho = np.array([1.0 + 0.3 * p[1], 0.5 * np.cos(t), 0.2 * R[2, 0]])
+    omega = np.array([0.4 * np.sin(2 * t) + R[1, 2], 0.3 * p[0], 0.8 - 0.5 * R[0, 0]])
+    return np.concatenate([rho, omega])
+
+
+_INERTIA = np.array([2.0, 1.0, 2.0 / 3.0])
+
+
+def _sphere(t, m):
+    # forced free rigid body: m' = xi x m with xi = -I^{-1} m + time-dependent spin
+    return -m / _INERTIA + np.array([0.0, 1.5 * np.cos(2 * t), 0.5 * t])
+
+
+def _toda_like(t, L):
+    # isospectral flow L' = [B(L), L], B skew; the t-factor keeps it non-autonomous
+    B = np.tril(L, -1) - np.tril(L, -1).T
+    return (1.0 + 0.5 * np.sin(t)) * lf.SO3.vee(B)
+
+
+PROBLEMS = {
+    "so3_left": Problem("so3_left", _so3_left, lf.SO3.exp(np.array([0.3, -0.5, 0.9])),
+                        lf.LeftAction(lf.SO3), 1.0),
+    "se3_right": Problem("se3_right", _se3_right,
+                         lf.SE3.exp(np.array([0.2, -0.1, 0.4, 0.5, 0.3, -0.2])),
+                         lf.RightAction(lf.SE3), 1.0),
+    "sphere": Problem("sphere", _sphere, np.array([np.cos(1.1), 0.0, np.sin(1.1)]),
+                      lf.LeftAction(lf.SO3), 3.0),
+    "isospectral": Problem("isospectral", _toda_like,
+                           np.array([[-1.0, 1.0, 0.0], [1.0, 0.5, 1.0], [0.0, 1.0, 0.5]]),
+                           lf.ConjugationAction(lf.SO3), 1.0),
+}

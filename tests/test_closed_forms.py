@@ -1,0 +1,372 @@
+"""Closed-form SO(2), SO(3), SE(2), SE(3) against expm, the generic series and mpmath.
+
+The generic group-axiom suite is tests/test_groups.py; this file checks what is
+specific to the closed forms: their accuracy (including hostile angles near 0, at every
+coefficient switch and near pi), their agreement with the generic series counterpart
+``MatrixGroup(G.hat(eye(dim)))``, and batching. Every error is measured in the max
+norm, relative to the size of the quantity where that is O(1) or larger.
+"""
+
+from math import factorial
+
+import mpmath as mp
+import numpy as np
+import pytest
+import scipy.linalg
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.spatial.transform import Rotation
+
+from lieflow.groups import _coefficients as coef
+from lieflow.groups.base import _bernoulli_coefficients
+from lieflow.groups.matrix import MatrixGroup
+from lieflow.groups.se2 import SE2
+from lieflow.groups.se3 import SE3
+from lieflow.groups.so2 import SO2
+from lieflow.groups.so3 import SO3
+
+pytestmark = pytest.mark.filterwarnings("error")
+
+GROUPS = [SO2, SO3, SE2, SE3]
+IDS = [G.name for G in GROUPS]
+GENERIC = {G.name: MatrixGroup(G.hat(np.eye(G.dim)), name=f"generic {G.name}") for G in GROUPS}
+# where the rotation coordinates sit in each algebra vector
+ROTATION = {"SO(2)": slice(0, 1), "SO(3)": slice(0, 3), "SE(2)": slice(2, 3), "SE(3)": slice(3, 6)}
+EPS = np.finfo(float).eps
+
+# Rotation angles that stress the singular formulas: 0, tiny, each coefficient's switch
+# +- 1e-9, and close to pi (log's branch point).
+SWITCHES = sorted({c.switch for c in coef.ALL})
+HOSTILE = ([0.0, 1e-12, 1e-8, 1e-5, 1e-3]
+           + [s + d for s in SWITCHES for d in (-1e-9, 1e-9)]
+           + [np.pi - 1e-6, np.pi - 1e-9])
+
+
+@pytest.fixture(autouse=True)
+def _strict_floats_and_50_digit_mpmath():
+    # 0/0, inf - inf and overflow must not happen anywhere; underflow is harmless.
+    # The mpmath references run at 50 digits (restored afterwards for other modules).
+    with np.errstate(divide="raise", invalid="raise", over="raise"), mp.workdps(50):
+        yield
+
+
+def algebra(G, rng, shape=(), angle=None):
+    """Random algebra vectors; rotation part of norm ``angle`` (default uniform in [0, 3])."""
+    v = rng.normal(size=tuple(shape) + (G.dim,))
+    rot = ROTATION[G.name]
+    direction = v[..., rot] / np.linalg.norm(v[..., rot], axis=-1, keepdims=True)
+    size = rng.uniform(0.0, 3.0, size=tuple(shape) + (1,)) if angle is None else angle
+    v[..., rot] = direction * size
+    return v
+
+
+def cases(G, n_random=30, seed=0):
+    """Random vectors in three regimes plus one per hostile angle, shape (N, dim)."""
+    rng = np.random.default_rng(seed)
+    rows = [algebra(G, rng, (n_random,), angle=1e-3), algebra(G, rng, (n_random,)),
+            algebra(G, rng, (n_random,), angle=rng.uniform(2.5, 3.1, (n_random, 1)))]
+    rows += [algebra(G, rng, (1,), angle=a) for a in HOSTILE]
+    return np.concatenate(rows)
+
+
+def exact_ad(G, u):
+    """``ad_u`` from the generic group's structure constants, which are 0 or +-1 up to
+    the round-off of its pseudo-inverse: rounded, this is exact."""
+    C = np.round(GENERIC[G.name].structure_constants)
+    return np.einsum("...i,ijk->...kj", u, C)
+
+
+def err(a, b):
+    return float(np.max(np.abs(np.asarray(a) - np.asarray(b))))
+
+
+# ---- mpmath references (50 digits, set by the fixture above) ---------------------------
+def mp_matrix(a):
+    return mp.matrix(np.asarray(a, dtype=float).tolist())
+
+
+def mp_dexp_matrix(ad_matrix, sign):
+    """``sum_k (sign ad)^k / (k+1)!`` in 50-digit arithmetic."""
+    A = mp_matrix(sign * ad_matrix)
+    total, term, k = mp.zeros(A.rows, A.cols), mp.eye(A.rows), 0
+    while True:
+        contribution = term / mp.factorial(k + 1)
+        total += contribution
+        if k > 4 and mp.mnorm(contribution, 1) < mp.mpf(10) ** -45:
+            return total
+        term, k = term * A, k + 1
+
+
+def to_numpy(m):
+    return np.array(m.tolist(), dtype=float)
+
+
+# ---- structure maps --------------------------------------------------------------------
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_structure_maps_match_the_generic_group(G):
+    generic = GENERIC[G.name]
+    rng = np.random.default_rng(1)
+    u, v = cases(G), algebra(G, rng, (len(cases(G)),))
+    g = generic.exp(algebra(G, rng, (len(u),)))
+    # hat and ad of these bases have entries +-u_i (exact); vee(hat(u)) is exact too
+    assert err(G.hat(u), generic.hat(u)) == 0.0
+    assert err(G.vee(generic.hat(u)), u) == 0.0
+    assert err(G.ad(u), exact_ad(G, u)) == 0.0
+    # bracket: two products per entry, a few ulp. The generic Ad goes through
+    # np.linalg.inv and two matmuls: measured <= 22 ulp of |g|^2 |v|, so 32 ulp
+    size = np.abs(u).max() * np.abs(v).max()
+    assert err(G.bracket(u, v), generic.bracket(u, v)) <= 4 * EPS * size
+    scale = np.abs(g).max() ** 2 * np.abs(v).max()
+    assert err(G.Ad(g, v), generic.Ad(g, v)) <= 32 * EPS * scale
+    assert err(G.Ad_matrix(g), generic.Ad_matrix(g)) <= 32 * EPS * np.abs(g).max() ** 2
+    assert err(G.inverse(g), np.linalg.inv(g)) <= 32 * EPS * np.abs(g).max() ** 2
+
+
+# ---- exp and log -----------------------------------------------------------------------
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_exp_matches_expm(G):
+    u = cases(G)
+    expected = np.stack([scipy.linalg.expm(X) for X in G.hat(u)])
+    # limited by expm: it is 2.6e-15 off even on SO(2) at angle 3, where exp here
+    # matches mpmath to the last bit
+    assert err(G.exp(u), expected) <= 4e-15
+
+
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_exp_matches_mpmath_at_hostile_angles(G):
+    rng = np.random.default_rng(2)
+    for angle in HOSTILE:
+        u = algebra(G, rng, angle=angle)
+        expected = to_numpy(mp.expm(mp_matrix(G.hat(u))))
+        # Rodrigues from coefficients accurate to 6e-16 relative: measured <= 0.8 ulp
+        assert err(G.exp(u), expected) <= 4 * EPS * (1 + np.abs(u).max()), angle
+
+
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_log_inverts_exp(G):
+    u = cases(G)
+    # log is well conditioned below pi (its derivative J_r^{-1} stays bounded there):
+    # measured <= 1.1 ulp of 1 + |u|
+    assert err(G.log(G.exp(u)), u) <= 4 * EPS * (1 + np.abs(u).max())
+
+
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_exp_inverts_log(G):
+    rng = np.random.default_rng(3)
+    u = algebra(G, rng, (200,), angle=rng.uniform(0, 20, (200, 1)))  # angles wrap
+    g = G.exp(u)  # checked against expm and mpmath above; expm itself is 1e-13 off at 20
+    x = G.log(g)
+    # measured <= 2 ulp of 1 + |g|
+    assert err(G.exp(x), g) <= 8 * EPS * (1 + np.abs(g).max())
+    rot = x[..., ROTATION[G.name]]
+    assert np.all(np.linalg.norm(rot, axis=-1) <= np.pi + 1e-15)  # principal branch
+
+
+def mp_rotation(axis, angle):
+    """Rodrigues in 50 digits, rounded once: the double closest to exp(angle * axis)."""
+    a = [mp.mpf(float(x)) for x in axis]
+    n = mp.sqrt(sum(x * x for x in a))
+    a = [x / n for x in a]
+    t = mp.mpf(angle)
+    K = mp.matrix([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+    return to_numpy(mp.eye(3) + mp.sin(t) * K + (1 - mp.cos(t)) * K * K), np.array(a, float)
+
+
+@pytest.mark.parametrize("delta", [0.5, 1e-3, 1e-6, 1e-9, 0.0])
+def test_so3_log_near_and_at_pi(delta):
+    rng = np.random.default_rng(4)
+    for axis in list(rng.normal(size=(20, 3))) + [np.eye(3)[i] for i in range(3)]:
+        angle = mp.pi - delta
+        R, unit = mp_rotation(axis, angle)
+        phi = SO3.log(R)
+        expected = float(angle) * unit
+        scipy_phi = Rotation.from_matrix(R).as_rotvec()
+        if delta == 0.0:  # at pi, phi and -phi are both right
+            expected = np.sign(phi @ expected) * expected
+            scipy_phi = np.sign(phi @ scipy_phi) * scipy_phi
+        # the naive acos formula is off by 5.6e-4 at pi - 1e-6 (REFERENCES 6.1); R is
+        # rounded once, and log is well conditioned, so a few ulp of pi is the target
+        assert err(phi, expected) <= 8 * EPS, (delta, axis)
+        assert err(phi, scipy_phi) <= 8 * EPS, (delta, axis)
+
+
+@pytest.mark.parametrize("delta", [1e-6, 1e-9, 0.0])
+def test_se3_log_near_and_at_pi(delta):
+    rng = np.random.default_rng(5)
+    for axis in rng.normal(size=(10, 3)):
+        R, unit = mp_rotation(axis, mp.pi - delta)
+        p = rng.normal(size=3)
+        g = SE3._pose(R, p)
+        x = SE3.log(g)
+        assert err(SE3.exp(x), g) <= 8 * EPS
+        assert err(x[3:], np.sign(x[3:] @ unit) * float(mp.pi - delta) * unit) <= 8 * EPS
+
+
+@pytest.mark.parametrize("G", [SO2, SE2], ids=["SO(2)", "SE(2)"])
+def test_planar_log_at_pi(G):
+    u = np.zeros(G.dim)
+    u[ROTATION[G.name]] = np.pi
+    u[: G.dim - 1] = [0.3, -0.2][: G.dim - 1]
+    x = G.log(G.exp(u))
+    assert abs(abs(x[ROTATION[G.name]][0]) - np.pi) <= 2 * EPS
+    assert err(G.exp(x), G.exp(u)) <= 4 * EPS
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).filter(
+           lambda w: np.linalg.norm(w) > 1e-6),
+       st.sampled_from([0.0, 1e-9, 1e-3, 0.5, 1.0, 2.0, 3.0, np.pi, 1e3, 1e6]))
+def test_so3_exp_is_orthogonal(w, angle):
+    w = np.array(w) * angle / np.linalg.norm(w)
+    defects = SO3.defects(SO3.exp(w))
+    # nine entries of size <= 2, each a few ulp off. Over 60000 random rotations the
+    # Frobenius defect measured <= 7.5e-16 for angles <= 1 and <= 2.8e-15 above (SciPy's
+    # Rotation.from_rotvec: 2.0e-15 on the same set, expm: 8e-15 at angle 3)
+    tol = 1e-15 if angle <= 1.0 else 4e-15
+    assert defects["||R^T R - I||"] <= tol
+    assert defects["|det R - 1|"] <= tol
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.lists(st.floats(-1.0, 1.0), min_size=3, max_size=3).filter(
+           lambda w: np.linalg.norm(w) > 1e-6),
+       st.floats(0.0, np.pi - 1e-9), st.sampled_from([SO3, SE3]))
+def test_log_inverts_exp_for_any_direction(w, angle, G):
+    # axis-aligned and nearly axis-aligned directions exercise each quaternion pivot
+    u = np.concatenate([[0.5, -1.0, 2.0], np.array(w) * angle / np.linalg.norm(w)])[-G.dim:]
+    assert err(G.log(G.exp(u)), u) <= 4 * EPS * (1 + np.abs(u).max())
+
+
+# ---- dexp and dexpinv ------------------------------------------------------------------
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_dexp_and_dexpinv_match_the_generic_series(G, side):
+    generic = GENERIC[G.name]
+    u = cases(G)
+    v = algebra(G, np.random.default_rng(6), (len(u),))
+    size = 1 + np.abs(u).max(axis=-1) * np.abs(v).max(axis=-1)
+    # the series of 1/(k+1)! is summed to round-off: measured <= 2.8 ulp of 1 + |u| |v|
+    assert np.all(np.abs(G.dexp(u, v, side) - generic.dexp(u, v, side)).max(axis=-1)
+                  <= 8 * EPS * size)
+    # The generic dexpinv takes B_k / k! from scipy.special.bernoulli, whose B_4 is
+    # 1.7e-12 off (SciPy 1.17; B_6 6e-14, B_8 1e-14), which moves it by up to 1e-12 here:
+    # allow exactly that, sum_k |c_k - B_k/k!| |ad_u^k v|. The tight check is against
+    # mpmath below.
+    ad, term = exact_ad(G, u), v[..., None]
+    coefficient_error = 0.0
+    for k, c in enumerate(_bernoulli_coefficients(40)):
+        exact = float(coef.bernoulli(k) / factorial(k))
+        coefficient_error = coefficient_error + abs(c - exact) * np.abs(term[..., 0]).max(axis=-1)
+        term = ad @ term
+    generic_error = np.abs(G.dexpinv(u, v, side) - generic.dexpinv(u, v, side)).max(axis=-1)
+    assert np.all(generic_error <= 8 * EPS * size + 2 * coefficient_error)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_dexp_and_dexpinv_match_mpmath(G, side):
+    u = cases(G, n_random=6)
+    v = algebra(G, np.random.default_rng(7), (len(u),))
+    sign = 1.0 if side == "right" else -1.0
+    for ui, vi in zip(u, v):
+        D = mp_dexp_matrix(exact_ad(G, ui), sign)
+        expected = to_numpy(D * mp_matrix(vi[:, None]))[:, 0]
+        expected_inv = to_numpy(mp.lu_solve(D, mp_matrix(vi)))[:, 0]
+        scale = 1 + np.abs(ui).max()
+        # coefficients good to 6e-16 relative and a handful of products: measured
+        # <= 1 ulp of (1 + |u|)^2 (|v| is O(1))
+        assert err(G.dexp(ui, vi, side), expected) <= 4 * EPS * scale ** 2, ui
+        assert err(G.dexpinv(ui, vi, side), expected_inv) <= 4 * EPS * scale ** 2, ui
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_dexpinv_inverts_dexp(G, side):
+    u = cases(G)
+    v = algebra(G, np.random.default_rng(8), (len(u),))
+    # dexp_u is well conditioned for angles < 3 (singular values >= 2 sin(3/2)/3 = 0.66
+    # on the rotation part): measured <= 1.3e-15 for |v| <= 3
+    assert err(G.dexpinv(u, G.dexp(u, v, side), side), v) <= 4e-15
+    assert err(G.dexp(u, G.dexpinv(u, v, side), side), v) <= 4e-15
+
+
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_dexp_is_the_derivative_of_expm(G):
+    # ERRATA 6: exp(u)^{-1} d/dt exp(u + t v) = hat(dexp_left(u, v)) and
+    #           d/dt exp(u + t v) exp(u)^{-1} = hat(dexp_right(u, v)) at t = 0.
+    u = cases(G, n_random=10)
+    v = algebra(G, np.random.default_rng(9), (len(u),))
+    for ui, vi in zip(u, v):
+        U, V = G.hat(ui), G.hat(vi)
+        g_inv = np.linalg.inv(scipy.linalg.expm(U))
+        # central differences, h = 1e-5: truncation h^2 |d^3 exp| and round-off eps/h,
+        # both ~1e-10 here
+        h = 1e-5
+        central = (scipy.linalg.expm(U + h * V) - scipy.linalg.expm(U - h * V)) / (2 * h)
+        assert err(g_inv @ central, G.hat(G.dexp(ui, vi, "left"))) <= 1e-8
+        assert err(central @ g_inv, G.hat(G.dexp(ui, vi, "right"))) <= 1e-8
+        # complex step (expm is analytic): no cancellation, so this is limited by expm's
+        # own error (2.8e-15 on exp itself): measured <= 8e-15
+        derivative = scipy.linalg.expm(U + 1e-30j * V).imag / 1e-30
+        assert err(g_inv @ derivative, G.hat(G.dexp(ui, vi, "left"))) <= 2e-14
+        assert err(derivative @ g_inv, G.hat(G.dexp(ui, vi, "right"))) <= 2e-14
+
+
+# ---- batching ----------------------------------------------------------------------------
+def loop(f, *arrays):
+    """Apply ``f`` to each (4, 5) entry of equally batched inputs and stack."""
+    return np.array([[f(*(a[i, j] for a in arrays)) for j in range(5)] for i in range(4)])
+
+
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_a_batch_equals_the_loop(G):
+    rng = np.random.default_rng(10)
+    u, v = algebra(G, rng, (4, 5)), algebra(G, rng, (4, 5))
+    g = G.exp(algebra(G, rng, (4, 5)))
+    # bit-identical here (NumPy 2.4); one ulp allowed where a matmul may be vectorised
+    # differently by another BLAS
+    checks = {
+        "hat": (G.hat, u), "vee": (G.vee, G.hat(u)), "exp": (G.exp, u), "log": (G.log, g),
+        "ad": (G.ad, u), "Ad_matrix": (G.Ad_matrix, g), "inverse": (G.inverse, g),
+        "bracket": (G.bracket, u, v), "Ad": (G.Ad, g, v),
+        "dexp_left": (lambda a, b: G.dexp(a, b, "left"), u, v),
+        "dexp_right": (lambda a, b: G.dexp(a, b, "right"), u, v),
+        "dexpinv_left": (lambda a, b: G.dexpinv(a, b, "left"), u, v),
+        "dexpinv_right": (lambda a, b: G.dexpinv(a, b, "right"), u, v),
+    }
+    for name, (f, *args) in checks.items():
+        batched = f(*args)
+        assert batched.shape == loop(f, *args).shape, name
+        assert err(batched, loop(f, *args)) <= EPS * np.abs(batched).max(), name
+
+
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_leading_axes_broadcast(G):
+    rng = np.random.default_rng(11)
+    u, v = algebra(G, rng, (5,)), algebra(G, rng, (4, 5))
+    full = np.broadcast_to(u, v.shape)
+    # broadcasting is elementwise: bit-identical to the explicitly expanded input
+    for side in ("left", "right"):
+        assert err(G.dexp(u, v, side), G.dexp(full, v, side)) == 0.0
+        assert err(G.dexpinv(u, v, side), G.dexpinv(full, v, side)) == 0.0
+    assert err(G.bracket(u, v), G.bracket(full, v)) == 0.0
+    g = G.exp(u)
+    assert G.Ad(g, v).shape == v.shape
+
+
+# ---- membership ----------------------------------------------------------------------------
+@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+def test_check_accepts_exp_and_names_the_defect(G):
+    rng = np.random.default_rng(12)
+    g = G.exp(algebra(G, rng, (3,)))
+    G.check(g)
+    scaled = g.copy()
+    k = G.n - (G in (SE2, SE3))  # size of the rotation block
+    scaled[..., :k, :k] *= 1.001
+    with pytest.raises(ValueError, match=r"R\^T R - I"):
+        G.check(scaled)
+    if G in (SE2, SE3):
+        bad = g.copy()
+        bad[..., -1, 0] = 0.1
+        with pytest.raises(ValueError, match="bottom row"):
+            G.check(bad)

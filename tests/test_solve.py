@@ -1,0 +1,165 @@
+"""The driver: grids, directions, Solution fields, failures and bad input."""
+
+import numpy as np
+import pytest
+
+import lieflow as lf
+from lieflow.examples import example23
+
+SO3 = lf.SO3
+ACTION = lf.LeftAction(SO3)
+
+
+def spin(t, y):
+    return np.array([0.0, 0.0, 1.0])
+
+
+def test_time_first_shapes_and_counts():
+    sol = lf.solve(example23.generator, example23.Y0, (0.0, 1.0), h=0.1, action=ACTION)
+    assert sol.success and sol.status == 0
+    assert sol.t.shape == (11,) and sol.y.shape == (11, 3, 3)
+    assert sol.nfev == 40  # rkmk4: 4 evaluations per step, 10 steps
+    np.testing.assert_array_equal(sol.y[0], example23.Y0)
+
+
+def test_last_step_lands_on_t1():
+    sol = lf.solve(spin, np.eye(3), (0.0, 1.0), h=0.3, action=ACTION)
+    np.testing.assert_allclose(sol.t, [0.0, 0.3, 0.6, 0.9, 1.0], rtol=0, atol=1e-15)
+    # a constant field is integrated exactly by any Lie method: exp(t hat(e_z))
+    np.testing.assert_allclose(sol.y[-1], SO3.exp(np.array([0, 0, 1.0])), atol=1e-15)
+
+
+def test_grid_has_no_sliver_step():
+    sol = lf.solve(spin, np.eye(3), (0.0, 10.0), h=0.1, action=ACTION)
+    assert len(sol.t) == 101 and sol.t[-1] == 10.0
+
+
+def test_backward_integration_inverts_forward():
+    fwd = lf.solve(example23.generator, example23.Y0, (0.0, 1.0), h=0.0025, action=ACTION)
+    back = lf.solve(example23.generator, fwd.y[-1], (1.0, 0.0), h=0.0025, action=ACTION)
+    assert np.all(np.diff(back.t) < 0)
+    # |xi| ~ 5 here: each direction carries O(h^4) error ~4e-9 at this h (1e-6 at h = 0.01)
+    assert np.linalg.norm(back.y[-1] - example23.Y0) < 1e-8
+
+
+def test_zero_length_span_returns_y0():
+    sol = lf.solve(spin, np.eye(3), (2.0, 2.0), h=0.1, action=ACTION)
+    assert sol.success and sol.t.tolist() == [2.0] and sol.y.shape == (1, 3, 3)
+
+
+def test_rkmk4_stays_on_so3_for_1e5_steps():
+    sol = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), h=1e-4, action=ACTION)
+    R = sol.y[-1]
+    # intrinsic: only round-off accumulates, ~sqrt(1e5) * eps
+    assert np.linalg.norm(R.T @ R - np.eye(3)) <= 1e-12
+
+
+def test_rk4_leaves_so3_but_lie_methods_do_not():
+    rk4 = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), h=0.1, method="rk4", action=ACTION)
+    lie = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), h=0.1, method="rkmk4_opt", action=ACTION)
+    assert abs(np.linalg.det(rk4.y[-1]) - 1) > 1e-6  # O(h^4) drift, visible
+    assert abs(np.linalg.det(lie.y[-1]) - 1) < 1e-14  # round-off
+
+
+# --- bad input ------------------------------------------------------------------
+
+
+def test_y0_off_group_names_the_defect():
+    R = np.eye(3)
+    R[0, 0] = 1.05
+    with pytest.raises(ValueError, match=r"\|\|R\^T R - I\|\| = 0\.1"):
+        lf.solve(spin, R, (0, 1), h=0.1, action=ACTION)
+    sol = lf.solve(spin, R, (0, 1), h=0.1, action=ACTION, check=False)  # opt-out
+    assert sol.success
+
+
+@pytest.mark.parametrize("y0", [np.eye(4), np.ones(4), np.ones((3, 3, 3))])
+def test_y0_wrong_shape(y0):
+    with pytest.raises(ValueError, match="shape"):
+        lf.solve(spin, y0, (0, 1), h=0.1, action=ACTION)
+
+
+def test_generator_wrong_shape():
+    sol = lf.solve(lambda t, y: np.zeros(4), np.eye(3), (0, 1), h=0.1, action=ACTION)
+    assert not sol.success and "shape (4,)" in sol.message and "(3,)" in sol.message
+
+
+@pytest.mark.parametrize("h", [0.0, -0.1, np.nan, np.inf, "x"])
+def test_bad_step(h):
+    with pytest.raises(ValueError, match="step h"):
+        lf.solve(spin, np.eye(3), (0, 1), h=h, action=ACTION)
+
+
+def test_missing_step():
+    with pytest.raises(ValueError, match="step size h"):
+        lf.solve(spin, np.eye(3), (0, 1), action=ACTION)
+
+
+def test_unknown_method_lists_valid_names():
+    with pytest.raises(ValueError, match="rkmk4_opt") as info:
+        lf.solve(spin, np.eye(3), (0, 1), h=0.1, method="rkmk5", action=ACTION)
+    assert "unknown method 'rkmk5'" in str(info.value)
+
+
+@pytest.mark.parametrize("span", [(0,), (0, 1, 2), ("a", 1), (0, np.inf), 3.0])
+def test_bad_span(span):
+    with pytest.raises(ValueError, match="t_span"):
+        lf.solve(spin, np.eye(3), span, h=0.1, action=ACTION)
+
+
+def test_missing_action_and_bad_action():
+    with pytest.raises(ValueError, match="action"):
+        lf.solve(spin, np.eye(3), (0, 1), h=0.1)
+    with pytest.raises(TypeError, match="action"):
+        lf.solve(spin, np.eye(3), (0, 1), h=0.1, action="SO3")
+
+
+def test_cayley_needs_a_quadratic_group():
+    with pytest.raises(ValueError, match="Cayley"):
+        lf.solve(lambda t, y: np.zeros(4), np.eye(2), (0, 1), h=0.1, action=lf.LeftAction(lf.GL(2)),
+                 coordinates="cayley")
+    with pytest.raises(ValueError, match="exponential map"):
+        lf.solve(spin, np.eye(3), (0, 1), h=0.1, action=ACTION, method="cf4", coordinates="cayley")
+
+
+def test_inconsistent_tableau():
+    with pytest.raises(ValueError, match="row sums"):
+        lf.ButcherTableau(a=[[0, 0], [0.5, 0]], b=[0.5, 0.5], c=[0, 1], order=2)
+    with pytest.raises(ValueError, match="sum to"):
+        lf.ButcherTableau(a=[[0, 0], [1, 0]], b=[0.5, 0.6], c=[0, 1], order=1)
+    with pytest.raises(ValueError, match="order-3 condition"):
+        lf.ButcherTableau(a=[[0, 0], [1, 0]], b=[0.5, 0.5], c=[0, 1], order=3)
+    with pytest.raises(ValueError, match="lower triangular"):
+        lf.ButcherTableau(a=[[0, 1], [1, 0]], b=[0.5, 0.5], c=[1, 1], order=1)
+
+
+def nan_after(t_bad):
+    def gen(t, y):
+        return np.array([np.nan, 0, 0]) if t >= t_bad else np.array([0.0, 0.0, 1.0])
+    return gen
+
+
+def test_nan_generator_stops_with_time_and_keeps_steps():
+    sol = lf.solve(nan_after(0.55), np.eye(3), (0, 1), h=0.1, action=ACTION)
+    assert not sol.success and sol.status == -1
+    assert "NaN" in sol.message and "t = 0.55" in sol.message  # rkmk4 stage at 0.5 + 0.05
+    np.testing.assert_allclose(sol.t, np.arange(6) * 0.1, atol=1e-15)
+    np.testing.assert_allclose(sol.y[-1], SO3.exp(np.array([0, 0, 0.5])), atol=1e-15)
+
+
+def test_raising_generator_stops_with_time_and_keeps_steps():
+    def gen(t, y):
+        if t > 0.31:
+            raise ZeroDivisionError("boom")
+        return np.array([0.0, 0.0, 1.0])
+
+    sol = lf.solve(gen, np.eye(3), (0, 1), h=0.1, action=ACTION, method="lie_euler")
+    assert not sol.success and "ZeroDivisionError: boom" in sol.message and "t = 0.4" in sol.message
+    assert len(sol.t) == 5 and sol.t[-1] == pytest.approx(0.4)
+
+
+def test_methods_table_lists_every_method():
+    rows = {r["name"]: r for r in lf.methods()}
+    assert {"lie_euler", "rkmk4", "rkmk4_opt", "rkmk6", "cg3", "cf4", "rk4"} <= set(rows)
+    assert rows["rkmk4_opt"]["commutators"] == 2 and rows["cf4"]["exponentials"] == 5
+    assert rows["cg3"]["exponentials"] == 6 and rows["rkmk6"]["order"] == 6
