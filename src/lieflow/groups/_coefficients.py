@@ -116,24 +116,25 @@ class Coefficient:
         """``f(theta)`` for ``theta2 = theta**2 >= 0`` (any shape, NumPy or JAX)."""
         if type(theta2) is float:
             # one angle from a component kernel (lieflow._backend.components): a float back
-            if theta2 < self.switch2:
-                return self.taylor(theta2)
-            return self.closed(math, math.sqrt(theta2))
+            return self._scalar(theta2)
         if type(theta2) in _SCALARS or (type(theta2) is np.ndarray and theta2.ndim == 0):
             # one angle (every unbatched step): the same formulas on floats, through the
             # math module, cost a tenth of the array path's per-call overhead
-            t2 = float(theta2)
-            if not math.isfinite(t2):  # as the array path does: NaN, not math's ValueError
-                return np.float64(np.nan)
-            if t2 < self.switch2:
-                return np.float64(self.taylor(t2))
-            return np.float64(self.closed(math, math.sqrt(t2)))
+            return np.float64(self._scalar(float(theta2)))
         xp = namespace(theta2)
         small = theta2 < self.switch2
         # the closed form only ever sees theta >= switch, so it makes no 0/0 (nor a NaN
         # gradient: maximum passes no gradient to the side it drops)
         theta = xp.sqrt(xp.maximum(theta2, self.switch2))
         return xp.where(small, self.taylor(theta2), self.closed(xp, theta))
+
+    def _scalar(self, t2):
+        """The value for one float ``t2``, through the math module."""
+        if t2 < self.switch2:
+            return self.taylor(t2)
+        if t2 < math.inf:
+            return self.closed(math, math.sqrt(t2))
+        return math.nan  # as the array path does for inf or NaN, not math's ValueError
 
     def __repr__(self):
         return f"Coefficient({self.name}, switch={self.switch}, terms={len(self.series)})"
