@@ -1,0 +1,299 @@
+"""Second-order systems on the tangent bundle ``TG = G x| g`` (seed Section VIII, appendix D).
+
+The equations are, for a matrix group ``G`` with algebra vectors ``w`` (shape ``(dim,)``),
+
+* ``side="left"`` (body velocity):     ``g' = g hat(w)``, ``w' = accel(t, g, w)``;
+* ``side="right"`` (spatial velocity): ``g' = hat(w) g``, ``w' = accel(t, g, w)``.
+
+The pair ``(g, w)`` is a point of ``TG``, which is itself a Lie group, the semidirect
+product ``G x| g`` of seed Table I (:class:`~lieflow.groups.semidirect.SemidirectProduct`),
+represented faithfully by ``2n x 2n`` block matrices. For ``side="left"``,
+
+``M = [[g, g W], [0, g]]`` (``W = hat(w)``), and with ``g' = g W`` and ``F = hat(accel)``
+``M' = [[g W, g W^2 + g F], [0, g W]] = M [[W, F], [0, W]] = M hat_TG((w, accel))``,
+
+so the system is the *right* action of ``TG`` on itself with generator
+``xi = (w, accel(t, g, w))``; for ``side="right"``, ``M = [[g, W g], [0, g]]`` and
+``M' = hat_TG((w, accel)) M``, a *left* action. This is ERRATA 10: the product rule of
+Table I gives the generator ``(a, b) = (w, F)`` because ``ad_{-w} w = 0``. Every
+method of :mod:`lieflow.methods` then runs on ``TG`` unchanged and at full order
+(RKMK with ``TG``'s exact ``dexpinv``, ``rkmk4_opt`` with ``TG``'s bracket, ``cg3``,
+``cf4``, ``lie_euler``), and ``rk4`` is classical RK4 on the embedding.
+
+With ``formulation="direct"`` the velocity lives in ``R^dim`` instead
+(``DirectProduct(G, Rn(dim))``, ``diag(g, [[I, w], [0, 1]])``): the same generator
+advances ``g`` by ``G`` and ``w`` additively (Engo's partitioned view with a direct
+product). Both are exact descriptions of the same ODE, so both converge at the
+method's order; they differ in their error constants, and the direct product with
+``rk4`` is precisely classical RK4 on the embedded system ``(g as n x n numbers, w)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .actions import LeftAction, RightAction
+from .groups.base import LieGroup
+from .groups.product import DirectProduct
+from .groups.rn import Rn
+from .groups.semidirect import SemidirectProduct
+from .methods import GeneratorError
+from .solve import Solution, solve
+
+FORMULATIONS = ("semidirect", "direct")
+#: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on; dense
+#: output and events are left out, since they would see packed bundle states.
+SOLVE_OPTIONS = frozenset({"rtol", "atol", "first_step", "max_step", "max_steps", "t_eval"})
+
+
+@dataclass(repr=False)
+class SecondOrderSolution(Solution):
+    """Result of :func:`solve_second_order` (and of :func:`solve_embedded`).
+
+    Attributes
+    ----------
+    t : (K,) array
+    g : (K, n, n) array
+        Configurations, time first.
+    w : (K, dim) array
+        Velocities (body velocities for ``side="left"``, spatial for ``"right"``).
+    y : array
+        The integrated states: ``(K, N, N)`` elements of the bundle's group for
+        :func:`solve_second_order`, ``(K, n*n + dim)`` vectors for :func:`solve_embedded`.
+    nfev, success, status, message, method
+        As for :class:`~lieflow.solve.Solution`; ``nfev`` counts ``accel`` calls.
+    formulation : str
+        ``"semidirect"``, ``"direct"`` or ``"embedded"``.
+    """
+
+    g: np.ndarray = None
+    w: np.ndarray = None
+    formulation: str = ""
+
+    @classmethod
+    def from_solution(cls, sol: Solution, g, w, formulation: str) -> "SecondOrderSolution":
+        """``sol`` (states on a tangent bundle) with its configurations and velocities."""
+        return cls(**{f.name: getattr(sol, f.name) for f in fields(Solution)}, g=g, w=w,
+                   formulation=formulation)
+
+    def __repr__(self):
+        return super().__repr__().replace("Solution(", f"SecondOrderSolution({self.formulation}, ", 1)
+
+
+class TangentBundle:
+    """The group ``TG`` and the action on which a second-order system is integrated.
+
+    Parameters
+    ----------
+    G : LieGroup
+        Configuration group, elements ``(n, n)``, algebra vectors ``(dim,)``.
+    side : {"left", "right"}
+        ``g' = g hat(w)`` (left trivialised, body velocity) or ``g' = hat(w) g``.
+    formulation : {"semidirect", "direct"}
+        ``SemidirectProduct(G, side)`` (elements ``(2n, 2n)``) or
+        ``DirectProduct(G, Rn(dim))`` (elements ``(n + dim + 1, n + dim + 1)``).
+
+    Attributes
+    ----------
+    group : LieGroup
+        ``TG``; its algebra vectors are ``(v, u)``, shape ``(2 dim,)``.
+    action : Action
+        ``RightAction(group)`` for ``side="left"``, ``LeftAction(group)`` for ``"right"``.
+    """
+
+    def __init__(self, G: LieGroup, side: str = "left", formulation: str = "semidirect"):
+        _check_group_and_side(G, side)
+        if formulation not in FORMULATIONS:
+            raise ValueError(f"formulation must be one of {FORMULATIONS}; got {formulation!r}")
+        self.G, self.side, self.formulation = G, side, formulation
+        if formulation == "semidirect":
+            self.group = SemidirectProduct(G, side)
+        else:
+            self._velocities = Rn(G.dim)
+            self.group = DirectProduct(G, self._velocities)
+        # g' = g hat(w) <-> M' = M hat(xi): TG acting on itself from the right (module docstring)
+        self.action = RightAction(self.group) if side == "left" else LeftAction(self.group)
+
+    def pack(self, g, w):
+        """``(g, w)`` (``(..., n, n)``, ``(..., dim)``) -> element of :attr:`group`."""
+        if self.formulation == "semidirect":
+            return self.group.pack(g, w)
+        return self.group.join([g, self._velocities.exp(w)])
+
+    def unpack(self, y):
+        """Element(s) of :attr:`group` -> ``(g, w)``; the inverse of :meth:`pack`.
+
+        On ``G x| g``, ``w`` is read back through ``G.inverse(g)`` (``R^T`` on SO(3)): for
+        the states of the extrinsic ``rk4``, slightly off the group, that is a smooth
+        extension of the field, so the method keeps its order.
+        """
+        if self.formulation == "semidirect":
+            return self.group.unpack(y)
+        g, velocity = self.group.split(y)
+        return g, self._velocities.log(velocity)
+
+    def join(self, v, u):
+        """The algebra vector ``(v, u)`` of :attr:`group` (``(..., 2 dim)``) from its halves."""
+        if self.formulation == "semidirect":
+            return self.group.join_vector(v, u)
+        return self.group.join_vector([v, u])
+
+    def generator(self, accel):
+        """The generator ``(t, y) -> (w, accel(t, g, w))`` of the action (module docstring).
+
+        ``accel`` failures are reported as :class:`~lieflow.methods.GeneratorError`
+        naming ``accel`` and the time, which :func:`~lieflow.solve.solve` turns into
+        ``success=False``.
+        """
+        dim = self.G.dim
+
+        def xi(t, y):
+            g, w = self.unpack(y)
+            try:
+                a = np.asarray(accel(t, g, w), dtype=float)
+            except Exception as err:  # the user's function: name it and the time
+                raise GeneratorError(f"accel raised {type(err).__name__}: {err} "
+                                     f"at t = {float(t)!r}") from err
+            if a.shape != (dim,):
+                if a.size != dim or a.ndim > 1:
+                    raise GeneratorError(f"accel returned shape {a.shape} at t = {float(t)!r}; "
+                                         f"{self.G.name} needs velocities of shape ({dim},)")
+                a = a.reshape(dim)
+            if not np.isfinite(a).all():
+                raise GeneratorError(f"accel returned NaN or inf at t = {float(t)!r}")
+            return self.join(w, a)
+
+        return xi
+
+    def __repr__(self):
+        return f"TangentBundle({self.G.name}, side={self.side!r}, formulation={self.formulation!r})"
+
+
+def _check_group_and_side(G, side):
+    if not isinstance(G, LieGroup):
+        raise TypeError(f"group must be a LieGroup such as lf.SO3 or lf.SE3; got {G!r}")
+    if side not in ("left", "right"):
+        raise ValueError(f"side must be 'left' (g' = g hat(w)) or 'right' (g' = hat(w) g); got {side!r}")
+
+
+def _initial_state(G, g0, w0, check, tol):
+    """``(g0, w0)`` as float arrays, with errors that name them."""
+    g0 = np.array(g0, dtype=float)
+    w0 = np.array(w0, dtype=float)
+    if g0.shape != (G.n, G.n):
+        raise ValueError(f"g0 must be a {G.name} element of shape ({G.n}, {G.n}); got shape {g0.shape}")
+    if w0.shape != (G.dim,):
+        if w0.size != G.dim or w0.ndim > 1:
+            raise ValueError(f"w0 must be a {G.name} algebra vector of shape ({G.dim},); "
+                             f"got shape {w0.shape}")
+        w0 = w0.reshape(G.dim)
+    if not (np.isfinite(g0).all() and np.isfinite(w0).all()):
+        raise ValueError("g0 and w0 must be finite; they contain NaN or inf")
+    if check:
+        G.check(g0, tol)
+    return g0, w0
+
+
+def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4", side="left",
+                       formulation="semidirect", coordinates="exp", check=True, tol=1e-10,
+                       **options) -> SecondOrderSolution:
+    """Integrate ``g' = g hat(w)``, ``w' = accel(t, g, w)`` on ``TG``.
+
+    Parameters
+    ----------
+    accel : callable
+        ``accel(t, g, w) -> (dim,)``: the velocity's derivative, given ``g`` ``(n, n)``
+        and ``w`` ``(dim,)``.
+    g0 : (n, n) array_like
+        Initial configuration, an element of ``group``.
+    w0 : (dim,) array_like
+        Initial velocity (body velocity for ``side="left"``).
+    t_span : (t0, t1)
+    h : float, optional
+        Fixed step size; the last step is shortened to land on ``t1``. Leave it out for
+        adaptive steps with an embedded method (e.g. ``"rkmk45"``).
+    group : LieGroup
+        ``G``, e.g. ``lf.SO3`` or ``lf.SE3``.
+    method : str or Method
+        Any method of :func:`lieflow.methods`, or e.g. ``lf.RKMK(tableau)``; ``"rk4"``
+        is the extrinsic baseline (classical RK4 on the embedding).
+    side : {"left", "right"}
+        ``g' = g hat(w)`` or ``g' = hat(w) g``.
+    formulation : {"semidirect", "direct"}
+        Integrate on ``G x| g`` (default) or on ``G x R^dim`` (velocity advanced
+        additively); see the module docstring.
+    coordinates : {"exp", "cayley"}
+        Coordinate map of ``TG`` (Cayley needs a quadratic ``G``).
+    check : bool
+        Verify that ``g0`` lies on ``group`` to ``tol``.
+    **options
+        Passed to :func:`lieflow.solve.solve` (names in :data:`SOLVE_OPTIONS`): ``rtol``,
+        ``atol``, ``first_step``, ``max_step``, ``max_steps`` for adaptive steps, and
+        ``t_eval`` for states at given times (interpolated on ``TG``).
+
+    Returns
+    -------
+    SecondOrderSolution
+        ``t``, ``g`` ``(K, n, n)``, ``w`` ``(K, dim)``, time first. If ``accel`` raises
+        or returns NaN/inf, or a step leaves the finite numbers, ``success`` is False,
+        ``message`` names the time and the cause, and every step before it is kept.
+        Bad input (shapes, ``g0`` off the group, ``h``, ``t_span``, unknown names)
+        raises ``ValueError`` or ``TypeError``.
+    """
+    if group is None:
+        raise ValueError("give the configuration group, e.g. group=lf.SO3 or group=lf.SE3")
+    if not callable(accel):
+        raise TypeError(f"accel must be callable as accel(t, g, w); got {accel!r}")
+    unknown = sorted(set(options) - SOLVE_OPTIONS)
+    if unknown:
+        raise TypeError(f"solve_second_order got unexpected options {unknown}; it passes on "
+                        f"{sorted(SOLVE_OPTIONS)} to lieflow.solve")
+    bundle = TangentBundle(group, side, formulation)
+    g0, w0 = _initial_state(group, g0, w0, check, tol)
+    # g0 was checked above; the packed state is on TG by construction
+    sol = solve(bundle.generator(accel), bundle.pack(g0, w0), t_span, h=h, method=method,
+                action=bundle.action, coordinates=coordinates, check=False, **options)
+    return SecondOrderSolution.from_solution(sol, *bundle.unpack(sol.y), formulation)
+
+
+def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", rtol=1e-13,
+                   atol=1e-13, t_eval=None) -> SecondOrderSolution:
+    """The same system by SciPy's ``solve_ivp`` on the embedding ``R^(n*n + dim)``.
+
+    The state is ``z = (g.ravel(), w)`` and ``z' = ((g hat(w)).ravel(), accel(t, g, w))``
+    (``hat(w) g`` for ``side="right"``): what a user writes without lieflow, and the
+    reference for convergence tests. ``g`` drifts off the group at the method's
+    tolerance.
+
+    Parameters
+    ----------
+    accel, g0, w0, t_span, group, side
+        As for :func:`solve_second_order`.
+    method, rtol, atol, t_eval
+        Passed to ``scipy.integrate.solve_ivp``.
+
+    Returns
+    -------
+    SecondOrderSolution
+        ``y`` holds the ``(K, n*n + dim)`` states; ``method`` is ``"scipy:<method>"``.
+    """
+    _check_group_and_side(group, side)
+    g0, w0 = _initial_state(group, g0, w0, check=True, tol=1e-10)
+    n, hat = group.n, group.hat
+
+    def rhs(t, z):
+        g, w = z[: n * n].reshape(n, n), z[n * n:]
+        W = hat(w)
+        g_dot = g @ W if side == "left" else W @ g
+        return np.concatenate([g_dot.ravel(), accel(t, g, w)])
+
+    out = solve_ivp(rhs, t_span, np.concatenate([g0.ravel(), w0]), method=method, rtol=rtol,
+                    atol=atol, t_eval=t_eval)
+    z = out.y.T
+    return SecondOrderSolution(t=out.t, y=z, nfev=out.nfev, success=bool(out.success),
+                               status=out.status, message=out.message, method=f"scipy:{method}",
+                               n_steps=len(out.t) - 1, g=z[:, : n * n].reshape(-1, n, n),
+                               w=z[:, n * n:], formulation="embedded")

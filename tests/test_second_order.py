@@ -1,0 +1,326 @@
+"""Second-order systems on TG = G x| g: the generator, orders, conservation, bad input.
+
+References are SciPy DOP853 at rtol = atol = 1e-13 on the embedded first-order system
+(``g`` as n*n numbers and ``w``), via :func:`lieflow.second_order.solve_embedded`,
+itself checked against published values.
+"""
+
+import numpy as np
+import pytest
+
+import lieflow as lf
+from lieflow.examples import free_rigid_body as frb
+from lieflow.examples import heavy_top, pendulum2, rigid_body
+from lieflow.methods import METHODS
+from lieflow.second_order import (SecondOrderSolution, TangentBundle, solve_embedded,
+                                  solve_second_order)
+
+SO3, SE3 = lf.SO3, lf.SE3
+#: Ralston's third-order tableau: not shipped, so it stands for "any lf.RKMK(tableau)".
+RALSTON3 = lf.RKMK(lf.ButcherTableau(a=[[0, 0, 0], [1 / 2, 0, 0], [0, 3 / 4, 0]],
+                                     b=[2 / 9, 1 / 3, 4 / 9], c=[0, 1 / 2, 3 / 4], order=3,
+                                     name="ralston3"))
+ORDER_METHODS = ["lie_euler", "rkmk4", "rkmk4_opt", "rkmk6", RALSTON3, "cg3", "cf4", "rk4"]
+
+
+def method_id(method):
+    return method if isinstance(method, str) else method.name
+
+
+def order_of(method):
+    return METHODS[method].order if isinstance(method, str) else method.order
+
+
+def state_error(sol, ref):
+    """Distance of the final ``(g, w)`` from the reference's, in the embedding."""
+    return np.linalg.norm(np.concatenate([(sol.g[-1] - ref.g[-1]).ravel(), sol.w[-1] - ref.w[-1]]))
+
+
+def observed_order(run, ref, ns, floor=1e-11):
+    """Fitted slope of log(error) against log(steps), with the errors; ``run(n)`` -> solution.
+
+    ``floor``: the finest error must stay above it, well clear of the reference's error.
+    """
+    errors = []
+    for n in ns:
+        sol = run(n)
+        assert sol.success, sol.message
+        errors.append(state_error(sol, ref))
+    errors = np.array(errors)
+    assert errors[-1] > floor, f"finest error {errors[-1]:.1e} is at the reference's accuracy"
+    return -np.polyfit(np.log(ns), np.log(errors), 1)[0], errors
+
+
+# --- the generator is the product rule (ERRATA 10) ----------------------------------
+
+
+@pytest.mark.parametrize("formulation", ["semidirect", "direct"])
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", [SO3, SE3], ids=["SO3", "SE3"])
+def test_generator_reproduces_the_second_order_ode(G, side, formulation):
+    """d/dt pack(g(t), w(t)) along g' = g hat(w) (or hat(w) g), w' = a equals the action's
+    velocity for the generator (w, a): the bundle ODE *is* the second-order ODE."""
+    rng = np.random.default_rng(7)
+    g, w, a = G.exp(rng.normal(size=G.dim)), rng.normal(size=G.dim), rng.normal(size=G.dim)
+    bundle = TangentBundle(G, side, formulation)
+    y = bundle.pack(g, w)
+    g_dot = g @ G.hat(w) if side == "left" else G.hat(w) @ g
+    eps = 1e-6  # central differences: error ~eps^2, round-off ~1e-16/eps
+    fd = (bundle.pack(g + eps * g_dot, w + eps * a) - bundle.pack(g - eps * g_dot, w - eps * a)) / (2 * eps)
+    xi = bundle.generator(lambda t, g_, w_: a)(0.0, y)
+    np.testing.assert_allclose(xi, np.concatenate([w, a]), atol=1e-14)
+    np.testing.assert_allclose(bundle.action.velocity(xi, y), fd, atol=1e-8)
+    g2, w2 = bundle.unpack(y)
+    np.testing.assert_allclose(g2, g, atol=1e-15)
+    np.testing.assert_allclose(w2, w, atol=1e-13)
+
+
+# --- references -------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def top_reference():
+    return heavy_top.reference_solution(TOP_T1)
+
+
+TOP_T1 = 0.1
+
+
+def test_embedded_reference_matches_the_published_heavy_top():
+    ref = heavy_top.reference_solution()
+    # the published R(0.4) has 12 decimals, omega(0.4) 9 significant digits
+    np.testing.assert_allclose(ref.g[-1], heavy_top.R_REF, atol=2e-12)
+    np.testing.assert_allclose(ref.w[-1], heavy_top.W_REF, rtol=0, atol=1e-9)
+    assert ref.formulation == "embedded" and ref.method == "scipy:DOP853"
+
+
+# --- order of every method --------------------------------------------------------
+
+#: Step counts over [0, 0.1] on the fast top (omega3 = 100): in the asymptotic range and
+#: above the reference's ~1e-12 on every method.
+TOP_NS = {1: 256, 3: 16, 4: 32, 6: 4}
+
+
+@pytest.mark.parametrize("formulation", ["semidirect", "direct"])
+@pytest.mark.parametrize("method", ORDER_METHODS, ids=method_id)
+def test_order_on_the_heavy_top(method, formulation, top_reference):
+    p = order_of(method)
+    ns = TOP_NS[p] * 2 ** np.arange(4)
+    slope, errors = observed_order(
+        lambda n: heavy_top.run(method, TOP_T1 / n, TOP_T1, formulation), top_reference, ns)
+    assert abs(slope - p) < 0.3, f"slope {slope:.2f}, errors {errors}"
+
+
+def spatial_accel(t, g, w):
+    """A curved, time-dependent field on SE(3) for ``g' = hat(w) g`` (spatial velocity)."""
+    return np.array([np.sin(t) + g[0, 1], -0.3 * w[0] * w[4], 0.2 * g[2, 3],
+                     0.5 * np.cos(2 * t) * w[1], -0.4 * g[1, 2] + 0.1 * w[5], 0.3 * w[3] * w[2]])
+
+
+@pytest.mark.parametrize("method", ["rkmk4", "rkmk4_opt", "cf4"])
+def test_order_with_spatial_velocity(method):
+    g0, w0 = SE3.exp(np.array([0.2, -0.1, 0.4, 0.5, 0.3, -0.2])), np.array([1.0, 0.5, -0.3, 0.4, -0.6, 0.8])
+    ref = solve_embedded(spatial_accel, g0, w0, (0.0, 1.0), SE3, side="right")
+    slope, errors = observed_order(
+        lambda n: solve_second_order(spatial_accel, g0, w0, (0.0, 1.0), h=1.0 / n, group=SE3,
+                                     method=method, side="right"), ref, 8 * 2 ** np.arange(4))
+    assert abs(slope - 4) < 0.3, f"slope {slope:.2f}, errors {errors}"
+
+
+def test_rk4_on_the_direct_product_is_classical_rk4():
+    """``rk4`` with formulation="direct" is textbook RK4 on (R as 9 numbers, omega)."""
+    h, z = 1e-3, np.concatenate([heavy_top.R0.ravel(), heavy_top.W0])
+
+    def f(z):
+        R, w = z[:9].reshape(3, 3), z[9:]
+        return np.concatenate([(R @ SO3.hat(w)).ravel(), heavy_top.accel(0.0, R, w)])
+
+    for _ in range(20):
+        k1 = f(z)
+        k2 = f(z + h / 2 * k1)
+        k3 = f(z + h / 2 * k2)
+        k4 = f(z + h * k3)
+        z = z + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    sol = heavy_top.run("rk4", h, 20 * h, "direct")
+    np.testing.assert_allclose(sol.g[-1], z[:9].reshape(3, 3), atol=1e-13)  # round-off of 20 steps
+    np.testing.assert_allclose(sol.w[-1], z[9:], atol=1e-11)  # |omega| = 100
+
+
+def test_adaptive_steps_and_t_eval_pass_through():
+    sol = solve_second_order(heavy_top.accel, heavy_top.R0, heavy_top.W0, (0.0, heavy_top.T1),
+                             group=SO3, method="rkmk87", rtol=1e-10, atol=1e-10, t_eval=[0.1, 0.2, 0.4])
+    assert sol.success and sol.t.tolist() == [0.1, 0.2, 0.4] and sol.g.shape == (3, 3, 3)
+    # tolerance 1e-10 per step; the published values carry 12 and 9 digits
+    np.testing.assert_allclose(sol.g[-1], heavy_top.R_REF, atol=1e-9)
+    np.testing.assert_allclose(sol.w[-1], heavy_top.W_REF, atol=5e-9)
+    with pytest.raises(TypeError, match="unexpected options \\['events'\\]"):
+        solve_second_order(spin_down, np.eye(3), np.zeros(3), (0, 1), group=SO3, events=[])
+
+
+# --- conservation -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("formulation", ["semidirect", "direct"])
+@pytest.mark.parametrize("method", ["rkmk4", "rkmk4_opt", "cf4", "cg3"])
+def test_free_body_energy_error_at_the_method_order(method, formulation):
+    """max |H - H0| over [0, 10] falls at the method's order. On the direct product omega
+    is advanced by the classical tableau (omega' does not depend on R), so exactly at it;
+    on G x| g the coupled update can do better (rkmk4_opt and cf4 measure 5 here)."""
+    dH = [np.max(np.abs(frb.invariants(frb.run(method, h, 10.0, formulation))["H"] - frb.H_EXACT))
+          for h in (0.05, 0.025)]
+    slope, p = np.log2(dH[0] / dH[1]), METHODS[method].order
+    assert slope > p - 0.3, dH
+    if formulation == "direct":
+        assert slope < p + 0.3, dH
+
+
+def test_free_body_matches_the_exact_solution():
+    sol = frb.run("rkmk6", 0.05, 10.0)
+    # rkmk6 at h = 0.05: global error ~1e-10; the elliptic solution is exact to ~1e-15
+    np.testing.assert_allclose(frb.INERTIA * sol.w[-1], frb.exact_momentum(10.0), atol=1e-9)
+    np.testing.assert_allclose(frb.exact_momentum(10.0), rigid_body.M_AT_10, atol=2e-15)
+
+
+def test_rotation_stays_on_so3_for_1e5_steps():
+    sol = frb.run("lie_euler", 1e-3, 100.0, "direct")
+    assert len(sol.t) == 100_001
+    # intrinsic: each step multiplies by an SO(3) exponential; round-off grows ~sqrt(steps) eps
+    assert frb.orthogonality(sol) <= 1e-12
+
+
+def test_heavy_top_invariants_converge():
+    """H, L_z and I3 omega3 (REFERENCES 7.2 values) are kept to the method's accuracy."""
+    inv = heavy_top.invariants(heavy_top.run("rkmk6", 2e-3, heavy_top.T1))
+    np.testing.assert_allclose(inv["H"], heavy_top.H_EXACT, rtol=1e-11)
+    np.testing.assert_allclose(inv["L_z"], heavy_top.LZ_EXACT, rtol=1e-9)
+    np.testing.assert_allclose(inv["I3 omega3"], heavy_top.SPIN_EXACT, rtol=1e-12)
+
+
+def test_pendulum_period_against_the_elliptic_integral():
+    sol = pendulum2.run("rkmk6", 0.02, 12.0)
+    # K(m) with m = sin^2(theta0/2); passing the modulus k instead is off by 3%
+    assert abs(pendulum2.period(sol) - pendulum2.exact_period()) < 1e-9
+    E = pendulum2.energy(sol)
+    assert np.max(np.abs(E - E[0])) < 1e-8
+
+
+# --- results and bad input --------------------------------------------------------
+
+
+def spin_down(t, g, w):
+    return -0.5 * w
+
+
+def test_solution_fields_are_time_first():
+    sol = solve_second_order(spin_down, np.eye(3), [0.0, 0.0, 1.0], (0.0, 1.0), h=0.1, group=SO3)
+    assert isinstance(sol, SecondOrderSolution) and sol.success and sol.status == 0
+    assert sol.t.shape == (11,) and sol.g.shape == (11, 3, 3) and sol.w.shape == (11, 3)
+    assert sol.y.shape == (11, 6, 6) and sol.nfev == 40 and sol.formulation == "semidirect"
+    # w' = -w/2 about a fixed axis: w = e^{-t/2} e3, angle 2 (1 - e^{-t/2}); rkmk4 error ~h^4
+    np.testing.assert_allclose(sol.w[-1], [0, 0, np.exp(-0.5)], atol=1e-6)
+    np.testing.assert_allclose(sol.g[-1], SO3.exp(np.array([0, 0, 2 * (1 - np.exp(-0.5))])), atol=1e-6)
+    assert "SecondOrderSolution(semidirect" in repr(sol)
+
+
+def test_zero_span_and_backward():
+    sol = solve_second_order(spin_down, np.eye(3), [0, 0, 1.0], (1.0, 1.0), h=0.1, group=SO3)
+    assert sol.success and sol.g.shape == (1, 3, 3)
+    fwd = solve_second_order(spin_down, np.eye(3), [0, 0.3, 1.0], (0.0, 1.0), h=0.01, group=SO3)
+    back = solve_second_order(spin_down, fwd.g[-1], fwd.w[-1], (1.0, 0.0), h=0.01, group=SO3)
+    np.testing.assert_allclose(back.w[-1], [0, 0.3, 1.0], atol=1e-9)  # O(h^4) both ways
+
+
+@pytest.mark.parametrize("g0,w0,match", [
+    (np.eye(4), np.zeros(3), r"g0 must be a SO\(3\) element of shape \(3, 3\)"),
+    (np.eye(3), np.zeros(4), r"w0 must be a SO\(3\) algebra vector of shape \(3,\)"),
+    (np.eye(3), np.zeros((3, 1, 1)), "w0 must be"),
+    (np.full((3, 3), np.nan), np.zeros(3), "NaN or inf"),
+    (np.eye(3), [0, np.inf, 0], "NaN or inf"),
+])
+def test_bad_initial_state(g0, w0, match):
+    with pytest.raises(ValueError, match=match):
+        solve_second_order(spin_down, g0, w0, (0, 1), h=0.1, group=SO3)
+
+
+def test_g0_off_the_group_names_the_defect():
+    R = np.eye(3)
+    R[0, 0] = 1.05
+    with pytest.raises(ValueError, match=r"not an element of SO\(3\): \|\|R\^T R - I\|\| = 0\.1"):
+        solve_second_order(spin_down, R, np.zeros(3), (0, 1), h=0.1, group=SO3)
+    assert solve_second_order(spin_down, R, np.zeros(3), (0, 1), h=0.1, group=SO3, check=False).success
+
+
+@pytest.mark.parametrize("kwargs,error,match", [
+    ({"group": None}, ValueError, "configuration group"),
+    ({"group": "SO3"}, TypeError, "LieGroup"),
+    ({"side": "up"}, ValueError, "side"),
+    ({"formulation": "polar"}, ValueError, "formulation"),
+    ({"h": -0.1}, ValueError, "step h"),
+    ({"h": np.nan}, ValueError, "step h"),
+    ({"h": None}, ValueError, "step size h"),
+    ({"method": "rkmk5"}, ValueError, "unknown method"),
+    ({"t_span": (0, np.inf)}, ValueError, "t_span"),
+])
+def test_bad_arguments(kwargs, error, match):
+    args = dict(accel=spin_down, g0=np.eye(3), w0=np.zeros(3), t_span=(0, 1), h=0.1, group=SO3)
+    with pytest.raises(error, match=match):
+        solve_second_order(**{**args, **kwargs})
+    with pytest.raises(TypeError, match="accel must be callable"):
+        solve_second_order(None, np.eye(3), np.zeros(3), (0, 1), h=0.1, group=SO3)
+
+
+def nan_after(t_bad):
+    def accel(t, g, w):
+        return np.full(3, np.nan) if t >= t_bad else -w
+    return accel
+
+
+@pytest.mark.parametrize("formulation", ["semidirect", "direct"])
+def test_nan_accel_stops_with_time_and_keeps_steps(formulation):
+    sol = solve_second_order(nan_after(0.55), np.eye(3), [0, 0, 1.0], (0, 1), h=0.1, group=SO3,
+                             formulation=formulation)
+    assert not sol.success and sol.status == -1
+    assert "accel returned NaN or inf at t = 0.55" in sol.message  # rkmk4 stage at 0.5 + 0.05
+    assert len(sol.t) == 6 and sol.g.shape == (6, 3, 3) and sol.w.shape == (6, 3)
+    np.testing.assert_allclose(sol.w[-1], [0, 0, np.exp(-0.5)], atol=1e-6)
+
+
+def test_raising_accel_stops_with_time():
+    def accel(t, g, w):
+        if t > 0.31:
+            raise ZeroDivisionError("boom")
+        return -w
+
+    sol = solve_second_order(accel, np.eye(3), [0, 0, 1.0], (0, 1), h=0.1, group=SO3, method="lie_euler")
+    assert not sol.success and "accel raised ZeroDivisionError: boom at t = 0.4" in sol.message
+    assert len(sol.t) == 5 and sol.t[-1] == pytest.approx(0.4)
+
+
+def test_accel_of_the_wrong_shape():
+    sol = solve_second_order(lambda t, g, w: np.zeros(6), np.eye(3), np.zeros(3), (0, 1), h=0.1, group=SO3)
+    assert not sol.success and "accel returned shape (6,)" in sol.message and "(3,)" in sol.message
+
+
+def test_state_overflow_stops_cleanly():
+    """A finite accel whose state overflows (|h w|^2 > 1e308 in the second step's exp)."""
+    with np.errstate(all="ignore"):
+        sol = solve_second_order(lambda t, g, w: np.full(3, 1e306), np.eye(3), np.zeros(3), (0, 1),
+                                 h=0.1, group=SO3, method="lie_euler")
+    assert not sol.success and sol.message.startswith("step failed: the state became NaN or inf")
+    assert "from t = 0.1 to 0.2" in sol.message
+    assert len(sol.t) == 2 and np.isfinite(sol.g).all() and np.isfinite(sol.w).all()
+
+
+# --- examples run -----------------------------------------------------------------
+
+
+@pytest.mark.parametrize("module,argv", [
+    (pendulum2, ["--method", "rkmk4", "--h", "0.05", "--t1", "6"]),
+    (heavy_top, ["--method", "rkmk4_opt", "--h", "0.004"]),
+    (frb, ["--method", "cf4", "--t1", "20", "--h", "0.2"]),
+])
+def test_example_main_prints_and_plots(module, argv, tmp_path, capsys):
+    png = tmp_path / "out.png"
+    module.main(argv + ["--plot", str(png)])
+    out = capsys.readouterr().out
+    assert "wrote" in out and png.stat().st_size > 10_000
