@@ -9,6 +9,7 @@ from .groups import (GL, SE2, SE3, SL, SO, SO2, SO3, DirectProduct, LieGroup, Ma
                      SemidirectProduct)
 from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, ExtrinsicRK, Method,
                       RKMK4Optimised, get_method, methods)
+from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
 from .solve import Solution, solve
 
 __version__ = "0.1.0"
@@ -18,4 +19,5 @@ __all__ = [
     "LieGroup", "MatrixGroup", "LeftAction", "RightAction", "ConjugationAction", "ExpCoordinates",
     "CayleyCoordinates", "ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman",
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
+    "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
 ]

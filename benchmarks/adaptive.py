@@ -1,0 +1,423 @@
+"""Benchmark: adaptive steps, work-precision on Example 23 and the multirotor, in one run.
+
+Two problems, errors at the final time against a SciPy DOP853 reference at
+rtol = atol = 1e-13:
+
+* Example 23 on SO(3) (:mod:`lieflow.examples.example23`, t in [0, 10]); error
+  ``example23.error``, the angle of ``R_ref^T R``;
+* the multirotor on SE(3) (:mod:`lieflow.examples.multirotor`, t in [0, 15], as in
+  ``benchmarks/second_order.py``); error ``max(attitude ||log(R_ref^T R)||, position
+  ||p - p_ref||)``.
+
+Each solver runs at rtol = atol in ``TOLS`` (1e-4 .. 1e-12; the low-order ``cf43`` and
+``rkmk23`` stop earlier, see ``SKIP_BELOW``, once they are well past error 1e-8 and
+their tails would cost most of the run):
+
+* lieflow ``rkmk45``, ``rkmk87`` (DOP853's tableau as RKMK), ``cf43``, ``rkmk23``
+  (``lf.solve`` / ``lf.solve_second_order`` with ``h`` left out); on the multirotor
+  ``rkmk45`` and ``rkmk87`` on both ``SE(3) x| se(3)`` (``semidirect``, the default) and
+  ``SE(3) x R^6`` (``direct``);
+* SciPy ``solve_ivp`` RK45 and DOP853 on the embedded system (``example23.vector_field``;
+  :func:`lieflow.second_order.solve_embedded`);
+* lielab's adaptive RKMK, if ``lielab`` is importable: ``IVPMethod.MuntheKaas`` with
+  ``variable_time_step = True`` and the coefficient sets ``RKDP54_7M`` (Dormand-Prince
+  5(4)), ``RKF45a`` and ``RKF45b`` (Fehlberg 4(5)), ``reltol = abstol = tol``, other
+  ``IVPOptions`` at their defaults. Example 23: the same field
+  (``example23.LielabField``). Multirotor: lielab's left action on
+  ``CompositeManifold([SE(3), RN(6)])`` (a direct product) with the spatial velocity
+  ``Ad_g w`` as generator of ``g`` (``hat(Ad_g w) g = g hat(w)``) and ``accel`` for ``w``.
+
+Columns: accepted steps, rejected steps (lieflow only), generator evaluations ``nfev``
+(``accel`` calls on the multirotor), error, distance of the final rotation from SO(3)
+(``|det R - 1|`` and ``||R^T R - I||``), best-of-``REPEATS`` wall time (round-robin, the
+helpers of ``benchmarks/example23.py``) and microseconds per evaluation.
+
+Targets, per problem, from this run: at error 1e-8 (log(nfev) linear in log(error)
+between the two runs that bracket it), lieflow's best adaptive method needs no more
+generator evaluations than SciPy's DOP853 and no more than lielab's best. Also printed:
+wall time at 1e-8 (same interpolation on the measured seconds) and the largest distance
+from SO(3) of each solver's final rotations.
+
+Run ``python benchmarks/adaptive.py``; the table is printed and everything is written to
+``benchmarks/results/adaptive.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:  # the helpers of benchmarks/example23.py
+    sys.path.insert(0, str(HERE))
+
+from example23 import LielabField, checked, machine, measure, time_to_error  # noqa: E402
+
+import lieflow as lf  # noqa: E402
+from lieflow.examples import example23 as ex  # noqa: E402
+from lieflow.examples import multirotor as mr  # noqa: E402
+from lieflow.second_order import solve_embedded  # noqa: E402
+
+TOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
+MR_T1 = 15.0  # hover, turn entry and 10 s of climbing turn (as benchmarks/second_order.py)
+LIEFLOW_METHODS = ("rkmk45", "rkmk87", "cf43", "rkmk23")
+#: (problem, method) -> the smallest tolerance run; each still brackets error 1e-8
+SKIP_BELOW = {("example23", "cf43"): 1e-10, ("example23", "rkmk23"): 1e-10,
+              ("multirotor", "cf43"): 1e-9, ("multirotor", "rkmk23"): 1e-10}
+MR_FORMULATIONS = {"rkmk45": ("semidirect", "direct"), "rkmk87": ("semidirect", "direct"),
+                   "cf43": ("semidirect",), "rkmk23": ("semidirect",)}
+SCIPY_METHODS = ("RK45", "DOP853")
+LIELAB_COEFFICIENTS = ("RKDP54_7M", "RKF45a", "RKF45b")
+REPEATS = 3
+TARGET_ERROR = 1e-8
+RESULTS = HERE / "results" / "adaptive.json"
+
+
+def tolerances(problem, method):
+    floor = SKIP_BELOW.get((problem, method), 0.0)
+    return [tol for tol in TOLS if tol >= floor]
+
+
+def rotation_defects(R):
+    """``(|det R - 1|, ||R^T R - I||)`` of a 3 x 3 matrix."""
+    R = np.asarray(R, dtype=float)
+    return float(abs(np.linalg.det(R) - 1.0)), float(np.linalg.norm(R.T @ R - np.eye(3)))
+
+
+def row(problem, solver, method, formulation, tol, steps, rejected, nfev, errors, R, seconds,
+        message=""):
+    """One run. ``errors``: the error, or ``(attitude, position)`` whose max is the error."""
+    if isinstance(errors, tuple):
+        attitude, position = (float(e) for e in errors)
+        error = max(attitude, position)
+    else:
+        attitude, position, error = float(errors), None, float(errors)
+    det, orth = rotation_defects(R)
+    return {"problem": problem, "solver": solver, "method": method, "formulation": formulation,
+            "tol": tol, "steps": int(steps), "rejected": rejected, "nfev": int(nfev),
+            "error": error, "error_attitude": attitude, "error_position": position,
+            "det_defect": det, "orth_defect": orth, "seconds": seconds,
+            "us_per_nfev": 1e6 * seconds / nfev, "message": message}
+
+
+# --- Example 23 ------------------------------------------------------------------------
+
+def ex23_lieflow_job(method, tol):
+    def run():
+        return lf.solve(ex.generator, ex.Y0, (0.0, ex.T1), method=method, action=ex.ACTION,
+                        rtol=tol, atol=tol)
+
+    def finish(sol, seconds):
+        checked(sol, f"lieflow {method} tol={tol}")
+        R = sol.y[-1]
+        return row("example23", "lieflow", method, "SO(3)", tol, sol.n_steps, sol.n_rejected,
+                   sol.nfev, ex.error(ex.reference(), R), R, seconds)
+
+    return run, finish
+
+
+def ex23_scipy_job(method, tol):
+    def run():
+        return solve_ivp(ex.vector_field, (0.0, ex.T1), ex.Y0.ravel(), method=method, rtol=tol, atol=tol)
+
+    def finish(sol, seconds):
+        checked(sol, f"scipy {method} tol={tol}")
+        R = sol.y[:, -1].reshape(3, 3)
+        return row("example23", "scipy", method, "embedded", tol, len(sol.t) - 1, None, sol.nfev,
+                   ex.error(ex.reference(), R), R, seconds)
+
+    return run, finish
+
+
+# --- multirotor ------------------------------------------------------------------------
+
+def mr_lieflow_job(method, formulation, tol, reference):
+    def run():
+        return mr.run(method, None, MR_T1, formulation, rtol=tol, atol=tol)
+
+    def finish(sol, seconds):
+        checked(sol, f"lieflow {method} {formulation} tol={tol}")
+        return row("multirotor", "lieflow", method, formulation, tol, sol.n_steps, sol.n_rejected,
+                   sol.nfev, mr.pose_error(reference.g[-1], sol.g[-1]), sol.g[-1, :3, :3], seconds)
+
+    return run, finish
+
+
+def mr_scipy_job(method, tol, reference):
+    def run():
+        return solve_embedded(mr.accel, mr.Q0, mr.V0, (0.0, MR_T1), mr.SE3, method=method,
+                              rtol=tol, atol=tol)
+
+    def finish(sol, seconds):
+        checked(sol, f"scipy {method} tol={tol}")
+        return row("multirotor", "scipy", method, "embedded", tol, sol.n_steps, None, sol.nfev,
+                   mr.pose_error(reference.g[-1], sol.g[-1]), sol.g[-1, :3, :3], seconds)
+
+    return run, finish
+
+
+# --- lielab ------------------------------------------------------------------------------
+
+class LielabMultirotorField:
+    """The multirotor in lielab's convention on ``CompositeManifold([SE(3), RN(6)])``, counting
+    its calls. lielab's default action is the left one, ``y <- exp(u) y``: the pose moves by
+    the spatial velocity ``Ad_g w`` (``g' = hat(Ad_g w) g = g hat(w)``), the body velocity by
+    ``accel`` (``RN``'s group law is addition)."""
+
+    def __init__(self, lielab):
+        domain = lielab.domain
+        self.se, self.rn, self.algebra = domain.se, domain.rn, domain.CompositeAlgebra
+        self.nfev = 0
+
+    def __call__(self, t, y):
+        self.nfev += 1
+        g = y[0].get_matrix()
+        w = np.asarray(y[1].get_matrix())[:6, 6]
+        a = mr.accel(t, g, w)
+        return self.algebra([self.se.from_vector(mr.SE3.Ad(g, w)), self.rn.from_vector(a)])
+
+
+def lielab_options(lielab, coefficients, tol):
+    """lielab's adaptive RKMK: ``MuntheKaas``, variable steps, the given tableau and tolerance."""
+    integrate = lielab.integrate
+    options = integrate.IVPOptions()
+    options.method = integrate.IVPMethod.MuntheKaas
+    options.coefficients = getattr(integrate.RungeKuttaCoefficients, coefficients)
+    options.variable_time_step = True
+    options.reltol = tol
+    options.abstol = tol
+    return options
+
+
+def lielab_job(lielab, problem, coefficients, tol, reference):
+    domain = lielab.domain
+    if problem == "example23":
+        field = LielabField(lielab)
+        y0 = domain.CompositeManifold([domain.SO(ex.Y0)])
+        span = [0.0, ex.T1]
+    else:
+        field = LielabMultirotorField(lielab)
+        y0 = domain.CompositeManifold([domain.SE(mr.Q0), domain.RN.from_vector(mr.V0)])
+        span = [0.0, MR_T1]
+    system = lielab.integrate.HomogeneousIVPSystem(field)
+    options = lielab_options(lielab, coefficients, tol)
+
+    def run():
+        field.nfev = 0
+        return lielab.integrate.solve_ivp(system, span, y0, options)
+
+    def finish(sol, seconds):
+        checked(sol, f"lielab {coefficients} tol={tol}")
+        message = str(sol.message)
+        if "tolerance" in message.lower():  # lielab accepts steps at dt_min and says so
+            raise RuntimeError(f"lielab {problem} {coefficients} tol={tol}: {message}")
+        final = np.asarray(sol.y[-1][0].get_matrix())
+        steps = len(sol.t) - 1
+        if problem == "example23":
+            return row(problem, "lielab", coefficients, "SO(3)", tol, steps, None, field.nfev,
+                       ex.error(ex.reference(), final), final, seconds, message)
+        return row(problem, "lielab", coefficients, "SE(3) x R^6", tol, steps, None, field.nfev,
+                   mr.pose_error(reference.g[-1], final), final[:3, :3], seconds, message)
+
+    return run, finish
+
+
+def lielab_jobs(reference):
+    """``(jobs, None)``, or ``([], reason)`` when lielab is absent or cannot run the problems."""
+    try:
+        import lielab
+    except ImportError as err:
+        return [], f"lielab not installed ({err})"
+    try:
+        jobs = [lielab_job(lielab, problem, c, tol, reference)
+                for problem in ("example23", "multirotor") for c in LIELAB_COEFFICIENTS for tol in TOLS]
+        for problem_first in (jobs[0], jobs[len(LIELAB_COEFFICIENTS) * len(TOLS)]):
+            run, finish = problem_first
+            finish(run(), 1.0)  # a trial run of each problem: an API change shows here
+    except Exception as err:  # e.g. another lielab version's API
+        return [], f"lielab {getattr(lielab, '__version__', '?')} could not run: {type(err).__name__}: {err}"
+    return jobs, None
+
+
+# --- evaluation --------------------------------------------------------------------------
+
+def groups(rows, problem):
+    """Rows of ``problem`` by ``"solver method [formulation]"``, in table order."""
+    out = {}
+    for r in rows:
+        if r["problem"] == problem:
+            label = f"{r['solver']} {r['method']}"
+            if r["solver"] == "lieflow" and r["problem"] == "multirotor":
+                label += f" {r['formulation']}"
+            out.setdefault(label, []).append(r)
+    return out
+
+
+def at_error(runs, key, target=TARGET_ERROR):
+    """``key`` (``"nfev"`` or ``"seconds"``) at error ``target``: log-log interpolation between
+    the two runs that bracket it (``example23.time_to_error``); ``None`` if none do."""
+    return time_to_error([{"error": r["error"], "seconds": r[key]} for r in runs], target=target)
+
+
+def evaluate(rows, problem, lielab_reason):
+    """Cost at ``TARGET_ERROR`` of every solver, and the targets."""
+    by_label = groups(rows, problem)
+    cost = {label: {"nfev": at_error(rs, "nfev"), "seconds": at_error(rs, "seconds")}
+            for label, rs in by_label.items()}
+
+    def best(prefix, key="nfev"):
+        found = {k: v for k, v in cost.items() if k.startswith(prefix) and v[key] is not None}
+        if not found:
+            return None, None
+        label = min(found, key=lambda k: found[k][key])
+        return label, found[label]
+
+    ours, ours_cost = best("lieflow ")
+    fastest, fastest_cost = best("lieflow ", "seconds")
+    dop = cost.get("scipy DOP853", {"nfev": None, "seconds": None})
+    theirs, theirs_cost = best("lielab ") if lielab_reason is None else (None, None)
+
+    def compare(other_label, other):
+        if ours_cost is None or other is None or other["nfev"] is None:
+            return {"against": other_label, "ratio": None, "met": None}
+        ratio = ours_cost["nfev"] / other["nfev"]
+        return {"against": other_label, "nfev": other["nfev"], "seconds": other["seconds"],
+                "ratio": ratio, "met": ratio <= 1.0}
+
+    defects = {}
+    for solver in ("lieflow", "scipy", "lielab"):
+        rs = [r for r in rows if r["problem"] == problem and r["solver"] == solver]
+        if rs:
+            defects[solver] = {"max_det_defect": max(r["det_defect"] for r in rs),
+                               "max_orth_defect": max(r["orth_defect"] for r in rs),
+                               "min_orth_defect": min(r["orth_defect"] for r in rs)}
+    # the distance from SO(3) where it matters: the cheapest run that reaches the target
+    at_target = {}
+    for label in (ours, "scipy DOP853", "scipy RK45", theirs):
+        reached = [r for r in by_label.get(label, []) if r["error"] <= TARGET_ERROR]
+        if reached:
+            r = min(reached, key=lambda r: r["nfev"])
+            at_target[label] = {"tol": r["tol"], "error": r["error"], "nfev": r["nfev"],
+                                "det_defect": r["det_defect"], "orth_defect": r["orth_defect"]}
+    return {"error": TARGET_ERROR, "cost_at_error": cost,
+            "best_lieflow": {"label": ours, **(ours_cost or {})},
+            "fastest_lieflow": {"label": fastest, **(fastest_cost or {})},
+            "vs_dop853": compare("scipy DOP853", dop),
+            "vs_lielab": compare(theirs, theirs_cost) if lielab_reason is None
+            else {"skipped": lielab_reason},
+            "defects": defects, "defects_at_target": at_target}
+
+
+def lielab_check(rows, problem):
+    """lielab's final state against the reference at the tightest tolerance, per tableau."""
+    out = {}
+    for c in LIELAB_COEFFICIENTS:
+        rs = [r for r in rows if r["problem"] == problem and r["solver"] == "lielab" and r["method"] == c]
+        if rs:
+            tightest = min(rs, key=lambda r: r["tol"])
+            out[c] = {"tol": tightest["tol"], "error": tightest["error"]}
+    return out
+
+
+# --- output --------------------------------------------------------------------------------
+
+def print_table(rows, problem):
+    header = (f"{'solver':<8} {'method':<10} {'formulation':<11} {'tol':>6} {'steps':>6} {'rej':>4} "
+              f"{'nfev':>6} {'error':>9} {'|det-1|':>8} {'|RtR-I|':>8} {'seconds':>8} {'us/nfev':>8}")
+    print(header + "\n" + "-" * len(header))
+    for rs in groups(rows, problem).values():
+        for r in rs:
+            rej = "" if r["rejected"] is None else r["rejected"]
+            print(f"{r['solver']:<8} {r['method']:<10} {r['formulation']:<11} {r['tol']:>6.0e} "
+                  f"{r['steps']:>6} {rej:>4} {r['nfev']:>6} {r['error']:>9.2e} {r['det_defect']:>8.1e} "
+                  f"{r['orth_defect']:>8.1e} {r['seconds']:>8.4f} {r['us_per_nfev']:>8.1f}")
+        print()
+
+
+def fmt(value, spec):
+    return "not bracketed" if value is None else format(value, spec)
+
+
+def print_targets(problem, result, check):
+    print(f"[{problem}] cost at error {result['error']:g} (log-log interpolation between bracketing runs):")
+    for label, c in result["cost_at_error"].items():
+        nfev = fmt(c["nfev"], ".0f")
+        wall = "not bracketed" if c["seconds"] is None else f"{c['seconds']:.4f} s"
+        print(f"  {label:<28} nfev {nfev:>13}   wall {wall}")
+    ours = result["best_lieflow"]
+    if ours["label"] is None:
+        print("  no lieflow method brackets the target; extend TOLS")
+        return
+    for key in ("vs_dop853", "vs_lielab"):
+        v = result[key]
+        if "skipped" in v:
+            print(f"  target nfev: best lieflow vs lielab: skipped: {v['skipped']}")
+        elif v["ratio"] is None:
+            print(f"  target nfev: best lieflow vs {v['against']}: not bracketed")
+        else:
+            print(f"  target nfev: best lieflow ({ours['label']}) {ours['nfev']:.0f} <= {v['against']} "
+                  f"{v['nfev']:.0f}: ratio {v['ratio']:.2f}, {'met' if v['met'] else 'NOT met'}")
+    fast, dop = result["fastest_lieflow"], result["cost_at_error"].get("scipy DOP853", {})
+    line = (f"  wall time at {result['error']:g}: best-by-nfev lieflow ({ours['label']}) "
+            f"{fmt(ours['seconds'], '.4f')} s, fastest lieflow ({fast['label']}) "
+            f"{fmt(fast['seconds'], '.4f')} s, SciPy DOP853 {fmt(dop.get('seconds'), '.4f')} s")
+    if "skipped" not in result["vs_lielab"] and result["vs_lielab"].get("seconds") is not None:
+        line += f", {result['vs_lielab']['against']} {result['vs_lielab']['seconds']:.4f} s"
+    print(line)
+    for label, d in result["defects_at_target"].items():
+        print(f"  on SO(3), cheapest run with error <= {result['error']:g}: {label:<26} tol {d['tol']:.0e}: "
+              f"|det R - 1| {d['det_defect']:.1e}, ||R^T R - I|| {d['orth_defect']:.1e}")
+    for solver, d in result["defects"].items():
+        print(f"  on SO(3), final rotations over all tolerances: {solver:<7} max |det R - 1| "
+              f"{d['max_det_defect']:.1e}, ||R^T R - I|| {d['min_orth_defect']:.1e} .. {d['max_orth_defect']:.1e}")
+    for c, v in check.items():
+        print(f"  lielab {c} final state vs reference at tol {v['tol']:g}: error {v['error']:.1e}")
+
+
+def main():
+    start = time.perf_counter()
+    info = machine()
+    print(f"adaptive steps, work-precision: Example 23 (SO(3), t in [0, {ex.T1:g}]) and the multirotor "
+          f"(SE(3), t in [0, {MR_T1:g}]); best of {REPEATS} runs each")
+    print(", ".join(f"{k}: {v}" for k, v in info.items()), "\n")
+    ex.reference()  # cached: not part of any timing
+    mr_reference = mr.reference_solution(MR_T1)
+    lielab, lielab_reason = lielab_jobs(mr_reference)
+    jobs = [ex23_lieflow_job(m, tol) for m in LIEFLOW_METHODS for tol in tolerances("example23", m)]
+    jobs += [ex23_scipy_job(m, tol) for m in SCIPY_METHODS for tol in TOLS]
+    jobs += [mr_lieflow_job(m, f, tol, mr_reference) for m in LIEFLOW_METHODS for f in MR_FORMULATIONS[m]
+             for tol in tolerances("multirotor", m)]
+    jobs += [mr_scipy_job(m, tol, mr_reference) for m in SCIPY_METHODS for tol in TOLS]
+    rows = measure(jobs + lielab, REPEATS)
+    rows.sort(key=lambda r: r["problem"] != "example23")  # stable: table order within a problem
+    results = {}
+    for problem in ("example23", "multirotor"):
+        print(f"== {problem} ==")
+        print_table(rows, problem)
+    if lielab_reason is not None:
+        print(f"lielab: skipped: {lielab_reason}\n")
+    for problem in ("example23", "multirotor"):
+        results[problem] = evaluate(rows, problem, lielab_reason)
+        check = lielab_check(rows, problem)
+        results[problem]["lielab_check"] = check
+        print_targets(problem, results[problem], check)
+        print()
+    total = time.perf_counter() - start
+    info["load_average_after"] = round(os.getloadavg()[0], 2)
+    print(f"total {total:.1f} s, load average {info['load_average_after']:.2f} at the end "
+          f"({info['cpus']} cpus); results in {RESULTS}")
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps({"machine": info, "repeats": REPEATS, "tols": TOLS,
+                                   "skip_below": {f"{p} {m}": t for (p, m), t in SKIP_BELOW.items()},
+                                   "multirotor_t1": MR_T1, "rows": rows, "targets": results,
+                                   "total_seconds": total}, indent=2))
+
+
+if __name__ == "__main__":
+    main()
