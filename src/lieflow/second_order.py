@@ -44,8 +44,8 @@ from .methods import GeneratorError
 from .solve import Solution, solve
 
 FORMULATIONS = ("semidirect", "direct")
-#: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on; dense
-#: output and events are left out, since they would see packed bundle states.
+#: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on as
+#: they are; ``dense_output`` and ``events`` are translated (they see ``(g, w)``).
 SOLVE_OPTIONS = frozenset({"rtol", "atol", "first_step", "max_step", "max_steps", "t_eval"})
 
 
@@ -72,6 +72,8 @@ class SecondOrderSolution(Solution):
     g: np.ndarray = None
     w: np.ndarray = None
     formulation: str = ""
+    g_events: list = None
+    w_events: list = None
 
     @classmethod
     def from_solution(cls, sol: Solution, g, w, formulation: str) -> "SecondOrderSolution":
@@ -168,6 +170,18 @@ class TangentBundle:
 
         return xi
 
+    def event(self, ev):
+        """``ev(t, g, w)`` as an event on the packed state, keeping ``terminal``/``direction``."""
+        if not callable(ev):
+            raise TypeError(f"events must be callables event(t, g, w) -> float; got {ev!r}")
+
+        def packed(t, y):
+            return ev(t, *self.unpack(y))
+
+        packed.terminal = getattr(ev, "terminal", False)
+        packed.direction = getattr(ev, "direction", 0)
+        return packed
+
     def __repr__(self):
         return f"TangentBundle({self.G.name}, side={self.side!r}, formulation={self.formulation!r})"
 
@@ -232,7 +246,10 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     **options
         Passed to :func:`lieflow.solve.solve` (names in :data:`SOLVE_OPTIONS`): ``rtol``,
         ``atol``, ``first_step``, ``max_step``, ``max_steps`` for adaptive steps, and
-        ``t_eval`` for states at given times (interpolated on ``TG``).
+        ``t_eval`` for states at given times (interpolated on ``TG``). Also
+        ``dense_output=True`` (``sol.sol(t)`` returns ``(g, w)``) and ``events``:
+        functions ``event(t, g, w) -> float`` with SciPy's ``terminal`` and
+        ``direction`` attributes; ``sol.t_events``, ``sol.g_events``, ``sol.w_events``.
 
     Returns
     -------
@@ -247,16 +264,27 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
         raise ValueError("give the configuration group, e.g. group=lf.SO3 or group=lf.SE3")
     if not callable(accel):
         raise TypeError(f"accel must be callable as accel(t, g, w); got {accel!r}")
+    dense_output = options.pop("dense_output", False)
+    events = options.pop("events", None)
     unknown = sorted(set(options) - SOLVE_OPTIONS)
     if unknown:
         raise TypeError(f"solve_second_order got unexpected options {unknown}; it passes on "
-                        f"{sorted(SOLVE_OPTIONS)} to lieflow.solve")
+                        f"{sorted(SOLVE_OPTIONS | {'dense_output', 'events'})} to lieflow.solve")
     bundle = TangentBundle(group, side, formulation)
     g0, w0 = _initial_state(group, g0, w0, check, tol)
+    if events is not None:
+        events = [bundle.event(ev) for ev in (events if isinstance(events, (list, tuple)) else [events])]
     # g0 was checked above; the packed state is on TG by construction
     sol = solve(bundle.generator(accel), bundle.pack(g0, w0), t_span, h=h, method=method,
-                action=bundle.action, coordinates=coordinates, check=False, **options)
-    return SecondOrderSolution.from_solution(sol, *bundle.unpack(sol.y), formulation)
+                action=bundle.action, coordinates=coordinates, check=False,
+                dense_output=dense_output, events=events, **options)
+    out = SecondOrderSolution.from_solution(sol, *bundle.unpack(sol.y), formulation)
+    if sol.sol is not None:  # dense output and event states as (g, w)
+        out.sol = lambda t: bundle.unpack(sol.sol(t))
+    if sol.y_events is not None:
+        pairs = [bundle.unpack(y) if len(y) else (y, y) for y in sol.y_events]
+        out.g_events, out.w_events = [p[0] for p in pairs], [p[1] for p in pairs]
+    return out
 
 
 def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", rtol=1e-13,
