@@ -153,8 +153,8 @@ def test_adaptive_steps_and_t_eval_pass_through():
     # tolerance 1e-10 per step; the published values carry 12 and 9 digits
     np.testing.assert_allclose(sol.g[-1], heavy_top.R_REF, atol=1e-9)
     np.testing.assert_allclose(sol.w[-1], heavy_top.W_REF, atol=5e-9)
-    with pytest.raises(TypeError, match="unexpected options \\['events'\\]"):
-        solve_second_order(spin_down, np.eye(3), np.zeros(3), (0, 1), group=SO3, events=[])
+    with pytest.raises(TypeError, match="unexpected options \\['vectorized'\\]"):
+        solve_second_order(spin_down, np.eye(3), np.zeros(3), (0, 1), group=SO3, vectorized=True)
 
 
 # --- conservation -----------------------------------------------------------------
