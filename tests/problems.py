@@ -14,6 +14,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 import lieflow as lf
+from lieflow._backend import namespace
 
 
 @dataclass(frozen=True)
@@ -38,16 +39,22 @@ class Problem:
         return sol.y[:, -1].reshape(shape)
 
 
+# The generators follow their input's namespace (NumPy or jax.numpy), so the compiled
+# path's tests run the very same functions.
+
+
 def _so3_left(t, R):
     # y' = hat(xi) y with xi built from entries of R and t: curved and non-autonomous
-    return np.array([np.sin(t) + R[2, 1], 0.7 * np.cos(2 * t) * R[0, 2] + 0.3, 1.0 + R[1, 0] ** 2])
+    xp = namespace(R)
+    return xp.stack([xp.sin(t) + R[2, 1], 0.7 * xp.cos(2 * t) * R[0, 2] + 0.3, 1.0 + R[1, 0] ** 2])
 
 
 def _se3_right(t, g):
+    xp = namespace(g)
     R, p = g[:3, :3], g[:3, 3]
-    rho = np.array([1.0 + 0.3 * p[1], 0.5 * np.cos(t), 0.2 * R[2, 0]])
-    omega = np.array([0.4 * np.sin(2 * t) + R[1, 2], 0.3 * p[0], 0.8 - 0.5 * R[0, 0]])
-    return np.concatenate([rho, omega])
+    rho = xp.stack([1.0 + 0.3 * p[1], 0.5 * xp.cos(t), 0.2 * R[2, 0]])
+    omega = xp.stack([0.4 * xp.sin(2 * t) + R[1, 2], 0.3 * p[0], 0.8 - 0.5 * R[0, 0]])
+    return xp.concatenate([rho, omega])
 
 
 _INERTIA = np.array([2.0, 1.0, 2.0 / 3.0])
@@ -55,13 +62,15 @@ _INERTIA = np.array([2.0, 1.0, 2.0 / 3.0])
 
 def _sphere(t, m):
     # forced free rigid body: m' = xi x m with xi = -I^{-1} m + time-dependent spin
-    return -m / _INERTIA + np.array([0.0, 1.5 * np.cos(2 * t), 0.5 * t])
+    xp = namespace(m)
+    return -m / _INERTIA + xp.stack([0.0 * t, 1.5 * xp.cos(2 * t), 0.5 * t])
 
 
 def _toda_like(t, L):
     # isospectral flow L' = [B(L), L], B skew; the t-factor keeps it non-autonomous
-    B = np.tril(L, -1) - np.tril(L, -1).T
-    return (1.0 + 0.5 * np.sin(t)) * lf.SO3.vee(B)
+    xp = namespace(L)
+    B = xp.tril(L, -1) - xp.tril(L, -1).T
+    return (1.0 + 0.5 * xp.sin(t)) * lf.SO3.vee(B)
 
 
 PROBLEMS = {

@@ -9,7 +9,7 @@ from lieflow.examples import heavy_top, pendulum2
 
 def test_tolerance_proportionality_on_the_heavy_top():
     ref = heavy_top.reference_solution()
-    R_ref, w_ref = ref.g[-1], ref.w[-1]
+    R_ref = ref.g[-1]
     tols = 10.0 ** -np.arange(5, 12, 2)
     errors = []
     for tol in tols:

@@ -11,6 +11,8 @@ from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, Extr
                       RKMK4Optimised, get_method, methods)
 from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
 from .solve import Solution, solve
+from .compiled import integrate  # JAX is imported on the first call only
+from .ensemble import EnsembleSolution, solve_ensemble
 
 __version__ = "0.1.0"
 
@@ -20,4 +22,5 @@ __all__ = [
     "CayleyCoordinates", "ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman",
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
+    "integrate", "solve_ensemble", "EnsembleSolution",
 ]

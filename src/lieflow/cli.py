@@ -138,8 +138,9 @@ def _second_order(module, t1: float, hs: tuple, reference: Callable, what: str) 
 
 
 HS = (0.1, 0.05, 0.025, 0.0125)
-#: Short flights: hover, then the turn blended in around t = 3 s.
-FLIGHT = 5.0
+#: Short flights: the hover and the first half of the blend into the turn (centred at
+#: multirotor.T_TURN), which keeps the convergence study quick.
+FLIGHT = multirotor.T_TURN
 
 STUDIES = {
     "example23": Study(lambda m, h: example23.run(m, h)[0], example23.reference, example23.error,

@@ -135,7 +135,8 @@ def _adaptive_names():
 
 def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
           check=True, tol=1e-10, rtol=1e-6, atol=1e-9, first_step=None, max_step=np.inf,
-          max_steps=1_000_000, dense_output=False, t_eval=None, events=None) -> Solution:
+          max_steps=1_000_000, dense_output=False, t_eval=None, events=None,
+          backend=None) -> Solution:
     """Integrate an ODE on a manifold by a Lie group method, with fixed or adaptive steps.
 
     Parameters
@@ -177,6 +178,10 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
     events : callable or list of callables, optional
         ``event(t, y) -> float``; zeros are located on the dense output to round-off.
         Attributes ``terminal`` (bool or count) and ``direction`` as in SciPy.
+    backend : {None, "numpy", "jax"}
+        ``"jax"`` runs the compiled path (:func:`lieflow.compiled.solve_jax`, extra
+        ``lieflow[jax]``; the generator must be traceable); None picks it when ``y0``
+        is a JAX array.
 
     Returns
     -------
@@ -185,6 +190,12 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
         ``success`` is False, ``message`` names the time and the cause, and every
         accepted step before it is kept.
     """
+    if backend == "jax" or (backend is None and type(y0).__module__.startswith("jax")):
+        from .compiled import solve_jax
+        return solve_jax(generator, y0, t_span, h, method, action, coordinates, check, tol, rtol,
+                         atol, first_step, max_step, max_steps, dense_output, t_eval, events)
+    if backend not in (None, "numpy"):
+        raise ValueError(f"backend must be 'numpy' or 'jax'; got {backend!r}")
     t0, t1 = _check_span(t_span)
     y0, system, method = prepare(generator, y0, action, method, coordinates, check, tol)
     adaptive = h is None

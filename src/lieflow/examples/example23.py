@@ -20,6 +20,7 @@ import time
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .._backend import namespace
 from ..actions import LeftAction
 from ..groups import SO3
 from ..methods import get_method
@@ -32,10 +33,14 @@ METHODS = ("lie_euler", "cg3", "rkmk4", "rkmk4_opt", "cf4", "rkmk6", "rk4")
 
 
 def generator(t, y):
-    """``xi(y) = vee(A y + y^T A)``, ``A = 3 sin(y - y^T)`` (ERRATA 1); ``(3, 3) -> (3,)``."""
-    A = 3.0 * np.sin(y - y.T)
+    """``xi(y) = vee(A y + y^T A)``, ``A = 3 sin(y - y^T)`` (ERRATA 1); ``(3, 3) -> (3,)``.
+
+    NumPy or JAX (the namespace follows ``y``), so it also runs on ``backend="jax"``.
+    """
+    xp = namespace(y)
+    A = 3.0 * xp.sin(y - y.T)
     X = A @ y + y.T @ A
-    return np.array([X[2, 1], X[0, 2], X[1, 0]])
+    return xp.asarray([X[2, 1], X[0, 2], X[1, 0]])
 
 
 def vector_field(t, z):

@@ -61,6 +61,8 @@ class System:
         self.nfev += 1
         try:
             xi = np.asarray(self.generator(t, y), dtype=float)
+        except GeneratorError:  # already names the time and the cause (e.g. a wrapped accel)
+            raise
         except Exception as err:  # the user's code failed: the driver stops cleanly
             raise GeneratorError(f"generator raised {type(err).__name__}: {err} "
                                  f"at t = {float(t)!r}") from err

@@ -1,0 +1,243 @@
+"""Benchmark: the compiled path (JAX) on Example 23, in one run.
+
+Measured (``time.perf_counter`` after ``jax.block_until_ready``; best of ``REPEATS``
+runs; process CPU time alongside, which other work on the machine inflates less):
+
+1. single trajectory, ``rkmk4``, h = 1e-3 over t in [0, 10] (10^4 steps) with
+   ``lieflow.compiled.integrate``: microseconds per step after compilation, and the
+   compile time (first call minus a warm call) separately, for ``unroll`` 1, 2, 4 and for
+   two transcriptions of the generator (below);
+2. ``rkmk4_opt`` and the extrinsic ``rk4``, compiled, at step counts around error 1e-8:
+   wall time to reach 1e-8 (log-log interpolation between the bracketing runs, as in
+   ``benchmarks/example23.py``), and the ratio (target <= 1);
+3. ensembles with ``lieflow.solve_ensemble(..., save="final")``: nanoseconds per
+   trajectory-step on the JAX backend (10^4 trajectories x 1000 steps, best of
+   ``REPEATS``, split over one CPU device per core; the same on one device, 10^4 x 300;
+   10^5 x ``BIG_STEPS``, once) and on the NumPy backend (10^4 x 100, 10^5 x 20); the
+   cost per trajectory-step does not depend on the number of steps, so 10^5 x 1000 is
+   1000 times the per-step figure (``--full`` runs it). The script sets
+   ``XLA_FLAGS=--xla_force_host_platform_device_count=<cpus>`` before JAX starts.
+
+Generators (both exactly Example 23's field):
+
+* ``literal``: ``lieflow.examples.example23.generator`` in ``jax.numpy`` (9 sines, two
+  3x3 matrix products; the same floating-point operations as the NumPy original);
+* ``fused``: ``A = 3 sin(y - y^T)`` is skew, so it has 3 distinct sines, and
+  ``vee(A y + y^T A)`` is 6 products; written with ``...`` indexing it also takes a
+  batch on the NumPy backend. It differs from ``literal`` by round-off only.
+
+Run ``python benchmarks/compiled.py [--full]``; results go to
+``benchmarks/results/compiled.json``. About 2-3 minutes on 2 busy cores.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import sys
+import time
+from pathlib import Path
+
+# JAX runs a CPU as one device on one core; one device per core lets the ensemble use
+# them all (solve_ensemble splits the trajectories over the local devices). This must be
+# set before JAX starts.
+if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
+    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
+                               f" --xla_force_host_platform_device_count={os.cpu_count()}").strip()
+
+import numpy as np  # noqa: E402
+
+import lieflow as lf  # noqa: E402
+from lieflow import compiled  # noqa: E402
+from lieflow._backend import namespace  # noqa: E402
+from lieflow.ensemble import solve_ensemble  # noqa: E402
+from lieflow.examples import example23 as ex  # noqa: E402
+
+jax = compiled.setup()
+jnp = jax.numpy
+
+REPEATS = 3
+TARGET_ERROR = 1e-8
+TARGET_US_PER_STEP = 2.0
+TARGET_NS_PER_TRAJECTORY_STEP = 200.0
+BIG_STEPS = 100
+RESULTS = Path(__file__).resolve().parent / "results" / "compiled.json"
+ACTION = lf.LeftAction(lf.SO3)
+
+
+def literal(t, y):
+    A = 3.0 * jnp.sin(y - y.T)
+    X = A @ y + y.T @ A
+    return jnp.stack([X[2, 1], X[0, 2], X[1, 0]])
+
+
+def fused(t, y):
+    """Example 23's field with its 3 distinct sines; one point or a batch, NumPy or JAX."""
+    xp = namespace(y)
+    y00, y01, y02 = y[..., 0, 0], y[..., 0, 1], y[..., 0, 2]
+    y10, y11, y12 = y[..., 1, 0], y[..., 1, 1], y[..., 1, 2]
+    y20, y21, y22 = y[..., 2, 0], y[..., 2, 1], y[..., 2, 2]
+    # A = hat(a), a = 3 sin(vee(y - y^T)); B = A y; xi = vee(B - B^T)
+    a0, a1, a2 = 3.0 * xp.sin(y21 - y12), 3.0 * xp.sin(y02 - y20), 3.0 * xp.sin(y10 - y01)
+    return xp.stack([(a0 * y11 - a1 * y01) - (a2 * y02 - a0 * y22),
+                     (a1 * y22 - a2 * y12) - (a0 * y10 - a1 * y00),
+                     (a2 * y00 - a0 * y20) - (a1 * y21 - a2 * y11)], axis=-1)
+
+
+def timed(fn, repeats=REPEATS):
+    """(best wall seconds, best CPU seconds, last result) over ``repeats`` calls."""
+    wall = cpu = math.inf
+    out = None
+    for _ in range(repeats):
+        w0, c0 = time.perf_counter(), time.process_time()
+        out = jax.block_until_ready(fn())
+        wall, cpu = min(wall, time.perf_counter() - w0), min(cpu, time.process_time() - c0)
+    return wall, cpu, out
+
+
+def single_trajectory():
+    n = 10_000
+    rows = []
+    for name, gen in (("literal", literal), ("fused", fused)):
+        for unroll in (1, 2, 4):
+            compiled._CACHE.clear()
+
+            def run():
+                return compiled.integrate(gen, ex.Y0, 0.0, ex.T1, n, method="rkmk4", action=ACTION,
+                                          unroll=unroll)
+
+            start = time.perf_counter()
+            jax.block_until_ready(run())
+            first = time.perf_counter() - start
+            wall, cpu, R = timed(run, REPEATS + 2)
+            rows.append({"generator": name, "unroll": unroll, "steps": n,
+                         "compile_s": first - wall, "us_per_step": 1e6 * wall / n,
+                         "cpu_us_per_step": 1e6 * cpu / n,
+                         "error": ex.error(ex.reference(), np.asarray(R))})
+            print(f"  rkmk4 {name:8s} unroll {unroll}: {rows[-1]['us_per_step']:6.3f} us/step "
+                  f"(cpu {rows[-1]['cpu_us_per_step']:.3f}), compile {rows[-1]['compile_s']:.2f} s, "
+                  f"error {rows[-1]['error']:.2e}", flush=True)
+    return rows
+
+
+def time_to_error(runs, target=TARGET_ERROR):
+    pts = sorted((r["error"], r["seconds"]) for r in runs)
+    for (e_lo, t_lo), (e_hi, t_hi) in zip(pts, pts[1:]):
+        if e_lo <= target <= e_hi and e_lo < e_hi:
+            w = math.log(target / e_hi) / math.log(e_lo / e_hi)
+            return math.exp(math.log(t_hi) + w * math.log(t_lo / t_hi))
+    return None
+
+
+def work_precision():
+    steps = {"rkmk4_opt": (1000, 1500, 2000, 2500, 3000), "rk4": (2000, 3000, 4000, 5000, 6000)}
+    rows = []
+    for method, ns in steps.items():
+        for n in ns:
+            def run():
+                return compiled.integrate(literal, ex.Y0, 0.0, ex.T1, n, method=method,
+                                          action=ACTION, unroll=2)
+
+            jax.block_until_ready(run())  # compile
+            wall, cpu, R = timed(run)
+            rows.append({"method": method, "steps": n, "seconds": wall, "cpu_seconds": cpu,
+                         "us_per_step": 1e6 * wall / n,
+                         "error": ex.error(ex.reference(), np.asarray(R))})
+            print(f"  {method:9s} n = {n:5d}: error {rows[-1]['error']:.2e}, {1e3 * wall:7.2f} ms",
+                  flush=True)
+    t = {m: time_to_error([r for r in rows if r["method"] == m]) for m in steps}
+    ratio = None if None in t.values() else t["rkmk4_opt"] / t["rk4"]
+    return rows, {"error": TARGET_ERROR, "rkmk4_opt_s": t["rkmk4_opt"], "rk4_s": t["rk4"],
+                  "ratio": ratio, "target": 1.0}
+
+
+def ensemble(backend, n, steps, repeats, gen=fused, devices=None):
+    R0s = lf.SO3.exp(0.5 * np.random.default_rng(0).normal(size=(n, 3)))
+    extra = {} if backend == "numpy" else {"devices": devices}
+
+    def run():
+        return solve_ensemble(gen, R0s, (0.0, 1.0), n_steps=steps, method="rkmk4", action=ACTION,
+                              backend=backend, save="final", **extra).y
+
+    jax.block_until_ready(run())  # compile (JAX) / warm up (NumPy)
+    wall, cpu, _ = timed(run, repeats)
+    n_dev = None if backend == "numpy" else len(devices or jax.local_devices())
+    row = {"backend": backend, "generator": gen.__name__, "devices": n_dev, "trajectories": n,
+           "steps": steps, "seconds": wall, "ns_per_trajectory_step": 1e9 * wall / (n * steps),
+           "cpu_ns_per_trajectory_step": 1e9 * cpu / (n * steps), "repeats": repeats}
+    label = backend if backend == "numpy" else f"jax/{n_dev}"
+    print(f"  {label:6s} {gen.__name__:7s} N = {n:6d} x {steps:4d} steps: "
+          f"{row['ns_per_trajectory_step']:7.1f} ns per trajectory-step "
+          f"(cpu {row['cpu_ns_per_trajectory_step']:.1f}), {wall:.2f} s", flush=True)
+    return row
+
+
+def machine():
+    import jaxlib
+    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
+            "cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
+            "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+            "jax_devices": [str(d) for d in jax.devices()], "x64": bool(jax.config.jax_enable_x64),
+            "load_average": round(os.getloadavg()[0], 2)}
+
+
+def main(full=False):
+    start = time.perf_counter()
+    info = machine()
+    print(f"JAX {info['jax']} on {info['jax_devices']}, {info['cpus']} CPUs, "
+          f"load average {info['load_average']}")
+    print("1. single trajectory, Example 23, rkmk4, 10^4 steps")
+    single = single_trajectory()
+    print("2. time to error 1e-8, compiled rkmk4_opt vs rk4 (unroll 2)")
+    wp_rows, wp = work_precision()
+    print("3. ensembles, rkmk4 (save='final')")
+    one = jax.local_devices()[:1]
+    ens = [ensemble("jax", 10_000, 1000, REPEATS),
+           ensemble("jax", 10_000, 300, REPEATS, devices=one),
+           ensemble("jax", 10_000, 300, 1, gen=literal),
+           ensemble("jax", 100_000, 1000 if full else BIG_STEPS, 1),
+           ensemble("numpy", 10_000, 100, REPEATS), ensemble("numpy", 100_000, 20, 1)]
+    info["load_average_after"] = round(os.getloadavg()[0], 2)
+    best_single = min(single, key=lambda r: r["us_per_step"])
+    best_jax = min((r for r in ens if r["backend"] == "jax" and r["generator"] == "fused"),
+                   key=lambda r: r["ns_per_trajectory_step"])
+    best_jax_one = min((r for r in ens if r["backend"] == "jax" and r["devices"] == 1),
+                       key=lambda r: r["ns_per_trajectory_step"])
+    best_numpy = min((r for r in ens if r["backend"] == "numpy"),
+                     key=lambda r: r["ns_per_trajectory_step"])
+    summary = {
+        "single_us_per_step": best_single["us_per_step"], "single_setting": best_single,
+        "single_target_us": TARGET_US_PER_STEP,
+        "compile_s": {f"{r['generator']}/unroll{r['unroll']}": r["compile_s"] for r in single},
+        "time_to_error": wp,
+        "ensemble_jax_ns": best_jax["ns_per_trajectory_step"],
+        "ensemble_jax_devices": best_jax["devices"],
+        "ensemble_jax_one_device_ns": best_jax_one["ns_per_trajectory_step"],
+        "ensemble_numpy_ns": best_numpy["ns_per_trajectory_step"],
+        "ensemble_speedup": best_numpy["ns_per_trajectory_step"] / best_jax["ns_per_trajectory_step"],
+        "ensemble_target_ns": TARGET_NS_PER_TRAJECTORY_STEP,
+        "ensemble_1e5_x_1000_s_estimate": 1e5 * 1000 * best_jax["ns_per_trajectory_step"] * 1e-9,
+    }
+    print(f"\nsingle trajectory: {summary['single_us_per_step']:.2f} us/step "
+          f"(target <= {TARGET_US_PER_STEP}; {best_single['generator']}, unroll "
+          f"{best_single['unroll']})")
+    if wp["ratio"] is not None:
+        print(f"time to 1e-8: rkmk4_opt {1e3 * wp['rkmk4_opt_s']:.2f} ms, rk4 {1e3 * wp['rk4_s']:.2f} "
+              f"ms, ratio {wp['ratio']:.2f} (target <= 1)")
+    print(f"ensemble: JAX {summary['ensemble_jax_ns']:.0f} ns ({best_jax['devices']} devices; one: "
+          f"{summary['ensemble_jax_one_device_ns']:.0f}), NumPy {summary['ensemble_numpy_ns']:.0f} "
+          f"ns per trajectory-step (target <= {TARGET_NS_PER_TRAJECTORY_STEP:.0f}); 10^5 x 1000 "
+          f"steps: about {summary['ensemble_1e5_x_1000_s_estimate']:.0f} s")
+    print(f"load average before/after: {info['load_average']} / {info['load_average_after']}")
+    result = {"machine": info, "repeats": REPEATS, "single": single, "work_precision": wp_rows,
+              "ensembles": ens, "summary": summary, "total_seconds": time.perf_counter() - start}
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps(result, indent=1))
+    print(f"wrote {RESULTS} ({result['total_seconds']:.0f} s)")
+    return result
+
+
+if __name__ == "__main__":
+    main(full="--full" in sys.argv[1:])

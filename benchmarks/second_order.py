@@ -1,0 +1,163 @@
+"""Benchmark: the multirotor of seed Example 2 on SE(3), accuracy and cost, in one run.
+
+The flight of :mod:`lieflow.examples.multirotor` (hover, then a climbing turn) over
+``t in [0, T1]``. Errors at ``T1`` against SciPy DOP853 at rtol = atol = 1e-13 on the
+embedded system: ``max(attitude error ||log(R_ref^T R)||, position error ||p - p_ref||)``
+(the attitude loop damps attitude errors, so the position error dominates).
+
+Measured (best of ``REPEATS`` wall times, taken round-robin; helpers shared with
+``benchmarks/example23.py``):
+
+* lieflow ``solve_second_order`` with ``rkmk4``, ``rkmk4_opt``, ``cf4`` and ``rkmk6`` on
+  ``SE(3) x| se(3)`` (``semidirect``) and on ``SE(3) x R^6`` (``direct``), and ``rk4`` on the
+  direct product, which is classical RK4 on the embedding, at fixed steps; and the
+  embedded pairs ``rkmk87`` (DOP853's tableau as RKMK) and ``rkmk45`` with adaptive steps
+  at ``rtol = atol`` (column ``h / tol``);
+* SciPy ``solve_ivp`` DOP853 and RK45 on the embedded system (pose as 16 numbers, body
+  velocity as 6; :func:`lieflow.second_order.solve_embedded`, what a user would otherwise
+  write) at ``rtol = atol`` in ``TOLS``.
+
+Target: at error 1e-8, the wall time of lieflow's fastest intrinsic method is at most
+that of SciPy's fastest (ratio <= 1), each interpolated in log(time) vs log(error)
+between its two bracketing runs. ``rk4`` and SciPy leave SE(3) (column ``|RtR-I|``).
+
+Run ``python benchmarks/second_order.py``; the table is printed and everything is
+written to ``benchmarks/results/second_order.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from example23 import machine, measure, median_us_per_step, time_to_error  # benchmarks/example23.py
+from lieflow.examples import multirotor as mr
+from lieflow.second_order import solve_embedded
+
+T1 = 15.0  # hover, turn entry and 10 s of steady climbing turn
+#: (method, formulation) -> fixed steps; each list brackets error 1e-8
+LIEFLOW_RUNS = {("rkmk4", "semidirect"): (0.04, 0.02, 0.01), ("rkmk4", "direct"): (0.04, 0.02, 0.01),
+                ("rkmk4_opt", "semidirect"): (0.04, 0.02, 0.01), ("rkmk4_opt", "direct"): (0.04, 0.02, 0.01),
+                ("cf4", "semidirect"): (0.04, 0.02, 0.01), ("cf4", "direct"): (0.04, 0.02, 0.01),
+                ("rkmk6", "semidirect"): (0.2, 0.1, 0.05), ("rkmk6", "direct"): (0.2, 0.1, 0.05),
+                ("rk4", "direct"): (0.04, 0.02, 0.01)}
+#: (method, formulation) -> rtol = atol of adaptive runs
+LIEFLOW_ADAPTIVE = {("rkmk87", "semidirect"): (1e-6, 1e-7, 1e-8), ("rkmk87", "direct"): (1e-6, 1e-7, 1e-8),
+                    ("rkmk45", "direct"): (1e-8, 1e-9, 1e-10)}
+SCIPY_METHODS = ("DOP853", "RK45")
+TOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
+REPEATS = 3
+TARGET_ERROR = 1e-8
+TARGET_RATIO = 1.0
+RESULTS = Path(__file__).resolve().parent / "results" / "second_order.json"
+
+
+def row(solver, method, formulation, setting, sol, reference, seconds):
+    """One result: errors at T1, distance from SE(3), cost."""
+    if not sol.success:
+        raise RuntimeError(f"{solver} {method} {setting}: {sol.message}")
+    angle, distance = mr.pose_error(reference.g[-1], sol.g[-1])
+    R = sol.g[-1, :3, :3]
+    steps = len(sol.t) - 1
+    return {"solver": solver, "method": method, "formulation": formulation, "setting": setting,
+            "steps": steps, "nfev": int(sol.nfev), "error_attitude": float(angle),
+            "error_position": float(distance), "error": float(max(angle, distance)),
+            "so3_defect": float(np.linalg.norm(R.T @ R - np.eye(3))), "seconds": seconds,
+            "us_per_step": 1e6 * seconds / steps}
+
+
+def lieflow_job(method, formulation, h, reference, tol=None):
+    """Fixed step ``h``, or adaptive steps at ``rtol = atol = tol`` when ``h`` is None."""
+    options = {} if tol is None else {"rtol": tol, "atol": tol}
+    return (lambda: mr.run(method, h, T1, formulation, **options),
+            lambda sol, seconds: row("lieflow", method, formulation, h or tol, sol, reference, seconds))
+
+
+def scipy_job(method, tol, reference):
+    return (lambda: solve_embedded(mr.accel, mr.Q0, mr.V0, (0.0, T1), mr.SE3, method=method,
+                                   rtol=tol, atol=tol),
+            lambda sol, seconds: row("scipy", method, "embedded", tol, sol, reference, seconds))
+
+
+def groups(rows):
+    """Rows by ``(solver, method, formulation)``, in table order."""
+    out = {}
+    for r in rows:
+        out.setdefault((r["solver"], r["method"], r["formulation"]), []).append(r)
+    return out
+
+
+def verdict(rows, steady):
+    """Time to ``TARGET_ERROR`` of every solver, the best of each side and their ratio.
+
+    ``steady``: a run costs its steps times the solver's median microseconds per step
+    (less noise) instead of its measured seconds.
+    """
+    times = {" ".join(key): time_to_error(rs, median_us_per_step(rs) if steady else None,
+                                          target=TARGET_ERROR)
+             for key, rs in groups(rows).items()}
+    intrinsic = {k: t for k, t in times.items() if k.startswith("lieflow") and " rk4 " not in k and t}
+    scipy = {k: t for k, t in times.items() if k.startswith("scipy") and t}
+    best_ours = min(intrinsic.items(), key=lambda kv: kv[1], default=(None, None))
+    best_theirs = min(scipy.items(), key=lambda kv: kv[1], default=(None, None))
+    ratio = best_ours[1] / best_theirs[1] if best_ours[1] and best_theirs[1] else None
+    return {"error": TARGET_ERROR, "time_to_error_s": times, "best_lieflow": best_ours,
+            "best_scipy": best_theirs, "ratio": ratio, "target": TARGET_RATIO}
+
+
+def print_table(rows):
+    header = (f"{'solver':<8} {'method':<10} {'formulation':<11} {'h / tol':>8} {'steps':>6} {'nfev':>7} "
+              f"{'attitude':>9} {'position':>9} {'|RtR-I|':>8} {'seconds':>8} {'us/step':>8}")
+    print(header + "\n" + "-" * len(header))
+    for rs in groups(rows).values():
+        for r in rs:
+            print(f"{r['solver']:<8} {r['method']:<10} {r['formulation']:<11} {r['setting']:>8g} "
+                  f"{r['steps']:>6} {r['nfev']:>7} {r['error_attitude']:>9.2e} {r['error_position']:>9.2e} "
+                  f"{r['so3_defect']:>8.1e} {r['seconds']:>8.3f} {r['us_per_step']:>8.0f}")
+        print()
+
+
+def print_verdict(results):
+    measured, steady = results["measured"], results["steps_x_median_us"]
+    print(f"time to error {measured['error']:g} (attitude and position): measured seconds, "
+          "and steps x median us/step")
+    for key, seconds in measured["time_to_error_s"].items():
+        other = steady["time_to_error_s"][key]
+        cells = ["not bracketed" if x is None else f"{x:.3f} s" for x in (seconds, other)]
+        print(f"  {key:<32} {cells[0]:>14} {cells[1]:>14}")
+    for label, result in (("measured", measured), ("steps x median us/step", steady)):
+        (ours, t_ours), (theirs, t_theirs) = result["best_lieflow"], result["best_scipy"]
+        if result["ratio"] is None:
+            print(f"{label}: no ratio, a side has no pair of runs bracketing the target")
+            continue
+        met = "met" if result["ratio"] <= result["target"] else "NOT met"
+        print(f"{label}: best lieflow ({ours}) {t_ours:.3f} s / best SciPy ({theirs}) {t_theirs:.3f} s "
+              f"= {result['ratio']:.2f} (target <= {result['target']:g}: {met})")
+
+
+def main():
+    start = time.perf_counter()
+    info = machine()
+    print(f"multirotor (seed Example 2) on SE(3), t in [0, {T1:g}]; best of {REPEATS} runs each")
+    print(", ".join(f"{k}: {v}" for k, v in info.items()), "\n")
+    reference = mr.reference_solution(T1)  # not part of any timing
+    jobs = [lieflow_job(m, f, h, reference) for (m, f), hs in LIEFLOW_RUNS.items() for h in hs]
+    jobs += [lieflow_job(m, f, None, reference, tol) for (m, f), tols in LIEFLOW_ADAPTIVE.items()
+             for tol in tols]
+    jobs += [scipy_job(m, tol, reference) for m in SCIPY_METHODS for tol in TOLS]
+    rows = measure(jobs, REPEATS)
+    print_table(rows)
+    result = {"measured": verdict(rows, steady=False), "steps_x_median_us": verdict(rows, steady=True)}
+    print_verdict(result)
+    total = time.perf_counter() - start
+    print(f"\ntotal {total:.1f} s; results in {RESULTS}")
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    RESULTS.write_text(json.dumps({"machine": info, "t1": T1, "repeats": REPEATS, "rows": rows,
+                                   "verdict": result, "total_seconds": total}, indent=2))
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,523 @@
+"""The compiled path (extra ``lieflow[jax]``): every method under ``jax.jit``, ``vmap``, ``grad``.
+
+There is no second copy of the mathematics here. The group kernels pick ``jax.numpy``
+from their inputs (:func:`lieflow._backend.namespace`) and the methods' ``step``
+functions are plain arithmetic over :class:`~lieflow.methods.System`, so this module
+only supplies what the NumPy driver does in Python:
+
+* :class:`JaxSystem`, a :class:`~lieflow.methods.System` that calls the generator
+  directly (no ``np.asarray``, so it can be traced) and passes it ``args``;
+* :func:`integrate`, the pure functional form (final state only; a ``lax.scan`` over
+  the fixed steps), usable inside the user's own ``jit``, ``vmap`` and ``grad``;
+* :func:`solve_jax`, what ``lf.solve(..., backend="jax")`` runs: the fixed-step loop
+  compiled as one ``lax.scan`` that collects the states, and adaptive steps as a
+  ``lax.while_loop`` over a bounded buffer (refilled until ``t1``), with the controller,
+  initial step and error norms of :mod:`lieflow.solve` written traceably.
+
+Precision. The first call into the JAX path (``lf.integrate``, ``backend="jax"``)
+imports JAX and turns on ``jax_enable_x64``, unless the environment variable
+``JAX_ENABLE_X64`` is set, so states are float64 and agree with the NumPy path to
+round-off (about 1e-15 per step); inputs are cast to JAX's default float dtype, so a
+float32 array made before that first call is promoted. Call :func:`lieflow.compiled.setup`
+(or any JAX-path function) before tracing your own functions, so that the flag does
+not change under a trace. float32 works: set ``JAX_ENABLE_X64=0`` in the environment
+before starting Python (or call ``jax.config.update("jax_enable_x64", False)`` after
+the first call); everything is then float32. The small-angle switch points of
+:mod:`lieflow.groups._coefficients` are tuned for float64 but both branches stay
+accurate to float32 round-off. Measured on Example 23 (t in [0, 10], ``rkmk4``, JAX 0.10
+CPU): at h = 0.05 and 0.01 the float32 error is 4.7e-4 and 2.6e-5 rad (float64: 4.7e-4
+and 8.3e-7) and the state stays within 2e-6 and 4e-6 of SO(3); round-off then grows
+about linearly with the step count (h = 0.001: 1.6e-3 rad, 2.3e-4 off SO(3)), so
+float32 suits short horizons and ensembles that need about 1e-4.
+
+The generator must be traceable: use ``jax.numpy`` (``jnp.sin``, ``jnp.stack``) instead
+of ``numpy``, and ``jnp.where`` / ``lax.cond`` instead of Python ``if`` on values. A
+generator that is not gets a :class:`TypeError` saying so.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+import numpy as np
+
+from .actions import as_action
+from .coordinates import get_coordinates
+from .methods import System, get_method
+from .methods.embedded import EmbeddedCommutatorFree, EmbeddedDOP853, EmbeddedRKMK
+from .solve import (MAX_FACTOR, MIN_FACTOR, PI_ALPHA, PI_BETA, SAFETY, Solution, _check_positive,
+                    _check_span, _check_step, step_times)
+
+_NO_ARGS = object()
+_jax_module = None
+
+
+def _jax():
+    """Import JAX (once), turning on float64 unless ``JAX_ENABLE_X64`` says otherwise."""
+    global _jax_module
+    if _jax_module is None:
+        try:
+            import jax
+        except ImportError as err:  # pragma: no cover - exercised only without the extra
+            raise ImportError("the compiled path needs JAX: pip install 'lieflow[jax]' "
+                              "(or pip install jax)") from err
+        if "JAX_ENABLE_X64" not in os.environ:
+            jax.config.update("jax_enable_x64", True)
+        _jax_module = jax
+    return _jax_module
+
+
+def setup():
+    """Import JAX and turn on float64 (see the module docstring); returns the ``jax`` module."""
+    return _jax()
+
+
+def is_jax_array(x) -> bool:
+    """True for a JAX array or tracer, without importing JAX."""
+    return type(x).__module__.startswith("jax")
+
+
+def _not_traceable_errors():
+    jax = _jax()
+    return (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError,
+            jax.errors.TracerBoolConversionError, jax.errors.TracerIntegerConversionError)
+
+
+class JaxSystem(System):
+    """A :class:`~lieflow.methods.System` whose generator JAX can trace.
+
+    ``f`` calls ``generator(t, y)`` (or ``generator(t, y, args)``) directly and only
+    checks the shape, which is static; ``nfev`` counts calls at trace time, i.e. the
+    evaluations of one traced step.
+    """
+
+    def __init__(self, generator, action, coordinates=None, batch_shape=(), kind="element",
+                 args=_NO_ARGS):
+        super().__init__(generator, action, coordinates, batch_shape, kind)
+        self.args = args
+
+    def f(self, t, y):
+        jnp = _jax().numpy
+        self.nfev += 1
+        try:
+            xi = self.generator(t, y) if self.args is _NO_ARGS else self.generator(t, y, self.args)
+            xi = jnp.asarray(xi)
+        except _not_traceable_errors() as err:
+            raise TypeError(
+                "the generator is not traceable by JAX, which the compiled path (backend='jax', "
+                "lf.integrate, lf.solve_ensemble(backend='jax')) needs: write it with jax.numpy "
+                "(import jax.numpy as jnp; jnp.sin, jnp.stack, ...) instead of numpy, and use "
+                "jnp.where or jax.lax.cond instead of Python 'if' on values. JAX said: "
+                f"{type(err).__name__}: {str(err).splitlines()[0]}") from err
+        if xi.shape != self.xi_shape:
+            if xi.size == math.prod(self.xi_shape) and xi.ndim <= 1:
+                return xi.reshape(self.xi_shape)
+            raise ValueError(f"generator returned shape {xi.shape}; {self.group.name} needs algebra "
+                             f"vectors of shape {self.xi_shape}")
+        return xi
+
+
+# --- set-up --------------------------------------------------------------------
+
+
+def _setup(action, method, coordinates):
+    if action is None:
+        raise ValueError("give the action, e.g. action=lf.LeftAction(lf.SO3) for y' = hat(xi) y")
+    action = as_action(action)
+    method = get_method(method)
+    coords = get_coordinates(coordinates, action.group)
+    method.validate(System(None, action, coords))
+    return action, method, coords
+
+
+def _float_array(y):
+    """``y`` as a JAX array of JAX's default float dtype: float64 with ``jax_enable_x64``
+    (the default here; a float32 array made before the first call is promoted), float32
+    without."""
+    jnp = _jax().numpy
+    y = jnp.asarray(y)
+    dtype = jnp.result_type(float)
+    return y if y.dtype == dtype else y.astype(dtype)
+
+
+def _fsal(method) -> bool:
+    """Embedded (adaptive) methods take and return the generator value at the step's start."""
+    return bool(getattr(method, "adaptive", False))
+
+
+def _step_function(method):
+    """``step(system, t, y, h, f0) -> (y_new, f_new)``; ``f0``/``f_new`` are None unless FSAL."""
+    if _fsal(method):
+        def step(system, t, y, h, f0):
+            y_new, _, stats = method.step(system, t, y, h, f0)
+            return y_new, stats["f_new"]
+    else:
+        def step(system, t, y, h, f0):
+            return method.step(system, t, y, h)[0], None
+    return step
+
+
+def _grid(t0, t1, n_steps):
+    """``n_steps + 1`` equally spaced times from ``t0`` to ``t1`` (the last exactly ``t1``)."""
+    jnp = _jax().numpy
+    t0, t1 = jnp.asarray(t0, dtype=float), jnp.asarray(t1, dtype=float)
+    h = (t1 - t0) / n_steps
+    t = t0 + h * jnp.arange(n_steps + 1)
+    return t.at[-1].set(t1)
+
+
+def _march(system, method, y0, t, unroll=1, collect=False):
+    """Fixed steps over the grid ``t`` (``(n+1,)``) as one ``lax.scan``.
+
+    Returns the final state, or with ``collect`` the ``(n, *point_shape)`` states after
+    each step.
+    """
+    lax = _jax().lax
+    step = _step_function(method)
+    f0 = system.f(t[0], y0) if _fsal(method) else None
+
+    def body(carry, th):
+        y, f = carry
+        y_new, f_new = step(system, th[0], y, th[1], f)
+        return (y_new, f_new), (y_new if collect else None)
+
+    (y, _), ys = lax.scan(body, (y0, f0), (t[:-1], t[1:] - t[:-1]), unroll=unroll)
+    return ys if collect else y
+
+
+_CACHE: dict = {}
+_CACHE_SIZE = 256
+
+
+def _cached(build, generator, method, action, *rest):
+    """``build(generator, method, action, *rest)``, memoised on everything static.
+
+    Actions are keyed by their type and group, so that ``lf.LeftAction(lf.SO3)`` written
+    anew at each call finds the compiled function; an unhashable generator (e.g. a
+    ``functools.partial`` of an array) is compiled afresh each call.
+    """
+    key = (build.__name__, generator, method, type(action), action.group, *rest)
+    try:
+        hit = _CACHE.get(key)
+    except TypeError:  # unhashable
+        return build(generator, method, action, *rest)
+    if hit is None:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        hit = _CACHE[key] = build(generator, method, action, *rest)
+    return hit
+
+
+def _compiled_march(generator, method, action, coords, kind, has_args, unroll, collect):
+    """A jitted ``(y0, t, args) -> state(s)``, cached on everything static."""
+    jax = _jax()
+
+    def run(y0, t, args):
+        system = JaxSystem(generator, action, coords, kind=kind, args=args if has_args else _NO_ARGS)
+        return _march(system, method, y0, t, unroll, collect)
+
+    return jax.jit(run)
+
+
+# --- the functional form -------------------------------------------------------
+
+
+def integrate(generator, y0, t0, t1, n_steps, method="rkmk4", action=None, coordinates="exp",
+              args=None, unroll=1):
+    """The state at ``t1`` after ``n_steps`` equal steps of ``method`` from ``y0`` at ``t0``.
+
+    Pure and traceable: use it inside ``jax.jit``, ``jax.vmap`` and ``jax.grad`` (with
+    respect to ``y0``, ``t0``, ``t1`` and ``args``). Called outside a trace it compiles
+    once per generator, method, action, point shape and ``n_steps``, and reuses that.
+
+    Parameters
+    ----------
+    generator : callable
+        ``generator(t, y)``, or ``generator(t, y, args)`` when ``args`` is given, returning
+        the algebra vector ``(dim,)``; it must be traceable by JAX (``jax.numpy``).
+    y0 : array_like
+        Initial point: a group element ``(n, n)`` or, for a left action, a vector ``(n,)``.
+        Not checked for membership (it may be a tracer).
+    t0, t1 : float
+    n_steps : int
+        Number of steps (a Python int: it fixes the loop length).
+    method, action, coordinates :
+        As for :func:`lieflow.solve`; adaptive methods run at fixed steps here.
+    args : pytree, optional
+        Parameters of the generator, passed through to it (differentiable).
+    unroll : int
+        Steps per iteration of the compiled loop (``lax.scan``'s ``unroll``).
+
+    Returns
+    -------
+    jax.Array
+        The final state, shaped like ``y0``.
+    """
+    action, method, coords = _setup(action, method, coordinates)
+    if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
+        raise ValueError(f"n_steps must be a positive Python int (it fixes the loop length); "
+                         f"got {n_steps!r}")
+    if not callable(generator):
+        raise TypeError(f"generator must be callable as generator(t, y); got {generator!r}")
+    y0 = _float_array(y0)
+    kind = action.point_kind(y0)
+    run = _cached(_compiled_march, generator, method, action, coords, kind, args is not None,
+                  int(unroll), False)
+    return run(y0, _grid(t0, t1, int(n_steps)), args)
+
+
+# --- the solver ----------------------------------------------------------------
+
+
+def _trace_fevals(method, system_factory, y0):
+    """Generator evaluations of one step (counted while tracing it, nothing compiled)."""
+    jax = _jax()
+    system = system_factory()
+    step = _step_function(method)
+    f0 = jax.ShapeDtypeStruct(system.xi_shape, y0.dtype) if _fsal(method) else None
+    jax.eval_shape(lambda y, f: step(system, 0.0, y, 0.1, f), y0, f0)
+    return system.nfev
+
+
+def _unsupported(**options):
+    bad = [name for name, value in options.items() if value]
+    if bad:
+        raise ValueError(f"backend='jax' does not support {', '.join(bad)} yet; use the NumPy "
+                         "backend (backend='numpy') for dense output, t_eval and events")
+
+
+def solve_jax(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
+              check=True, tol=1e-10, rtol=1e-6, atol=1e-9, first_step=None, max_step=np.inf,
+              max_steps=1_000_000, dense_output=False, t_eval=None, events=None, args=None,
+              unroll=1, buffer=1024) -> Solution:
+    """:func:`lieflow.solve` on the compiled path; the same arguments and :class:`Solution`.
+
+    ``sol.t`` and ``sol.y`` are JAX arrays (time first). Fixed steps (``h`` given) run as
+    one compiled ``lax.scan``; adaptive steps (``h=None``, an embedded method) as a
+    ``lax.while_loop`` that stores up to ``buffer`` accepted steps per compiled call and
+    is called again until ``t1`` (so ``max_steps`` is no memory bound). Compilation is
+    cached per generator, method, action and shapes: the second solve of the same problem
+    (any ``y0``, ``t_span``, ``h`` giving the same number of steps, tolerances) runs
+    without recompiling. Dense output, ``t_eval`` and events are NumPy-only for now.
+
+    A generator or step that produces NaN or inf ends the solution before that step
+    (``success=False``, the time in ``message``), as on the NumPy path; ``args``, if
+    given, is passed to the generator as ``generator(t, y, args)``.
+    """
+    jnp = _jax().numpy
+    _unsupported(dense_output=dense_output, t_eval=t_eval is not None, events=bool(events))
+    if not callable(generator):
+        raise TypeError(f"generator must be callable as generator(t, y); got {generator!r}")
+    t0, t1 = _check_span(t_span)
+    action, method, coords = _setup(action, method, coordinates)
+    y0_np = np.array(y0, dtype=float)
+    kind = action.check_point(y0_np, tol) if check else action.point_kind(y0_np)
+    y0 = _float_array(y0)
+    has_args = args is not None
+    adaptive = h is None
+    if adaptive and not _fsal(method):
+        from .solve import _adaptive_names
+        raise ValueError(f"method {method.name!r} has no error estimate: give a step size h, or "
+                         f"choose an adaptive method ({_adaptive_names()})")
+    if t0 == t1:
+        return Solution(jnp.asarray([t0]), y0[None], 0, True, 0, "t0 == t1: nothing to do",
+                        method.name)
+    per_step = _trace_fevals(method, lambda: JaxSystem(
+        generator, action, coords, kind=kind, args=args if has_args else _NO_ARGS), y0)
+    if adaptive:
+        return _solve_adaptive(generator, y0, t0, t1, method, action, coords, kind, args, rtol,
+                               atol, first_step, max_step, max_steps, buffer, per_step)
+    h = _check_step(h)
+    t = step_times(t0, t1, h)
+    run = _cached(_compiled_march, generator, method, action, coords, kind, has_args, int(unroll),
+                  True)
+    ys = jnp.concatenate([y0[None], run(y0, jnp.asarray(t), args)])
+    nfev = per_step * (len(t) - 1) + (1 if _fsal(method) else 0)
+    return _finish(method, jnp.asarray(t), ys, nfev, len(t) - 1, 0, None)
+
+
+def _finish(method, t, ys, nfev, n_steps, n_rejected, failure):
+    """A :class:`Solution` cut before the first non-finite state (if any)."""
+    jnp = _jax().numpy
+    finite = np.asarray(jnp.isfinite(ys.reshape(ys.shape[0], -1)).all(axis=1))
+    if failure is None and not finite.all():
+        k = int(np.argmin(finite))  # first non-finite state: the step from t[k-1] failed
+        failure = (f"step failed: the state became NaN or inf in the step from t = "
+                   f"{float(t[k - 1])!r} to {float(t[k])!r} (the generator returned NaN or inf, "
+                   "or the step is too large for the group's coordinate map)")
+        t, ys, n_steps = t[:k], ys[:k], k - 1
+    if failure is None:
+        return Solution(t, ys, nfev, True, 0, "reached the end of the interval", method.name,
+                        n_steps=n_steps, n_rejected=n_rejected)
+    return Solution(t, ys, nfev, False, -1, failure, method.name, n_steps=n_steps,
+                    n_rejected=n_rejected)
+
+
+# --- adaptive steps --------------------------------------------------------------
+
+
+def _scaled_error(system, e, y, y_new, rtol, atol):
+    """:func:`lieflow.methods.embedded.scaled_error`, written with jax.numpy."""
+    jnp = _jax().numpy
+    delta = system.velocity(e, y_new)
+    return delta / (atol + rtol * jnp.maximum(jnp.abs(y), jnp.abs(y_new)))
+
+
+def _error_norm(method, system, y, y_new, e, rtol, atol):
+    """The shipped embedded methods' ``error_norm``, traceable."""
+    jnp = _jax().numpy
+    if isinstance(method, EmbeddedDOP853):
+        s5 = _scaled_error(system, e[0], y, y_new, rtol, atol)
+        s3 = _scaled_error(system, e[1], y, y_new, rtol, atol)
+        n5, n3 = jnp.sum(s5**2), jnp.sum(s3**2)
+        zero = (n5 == 0.0) & (n3 == 0.0)
+        return jnp.where(zero, 0.0, n5 / jnp.sqrt(jnp.where(zero, 1.0, (n5 + 0.01 * n3) * s5.size)))
+    if isinstance(method, (EmbeddedRKMK, EmbeddedCommutatorFree)):
+        return jnp.sqrt(jnp.mean(jnp.square(_scaled_error(system, e, y, y_new, rtol, atol))))
+    return method.error_norm(system, y, y_new, e, rtol, atol)  # a user's method: must trace
+
+
+def _initial_step(system, method, t0, y0, f0, t1, rtol, atol, max_step):
+    """:func:`lieflow.solve._initial_step` (Hairer's heuristic), traceable."""
+    jnp = _jax().numpy
+    scale = atol + jnp.abs(y0) * rtol
+    d0 = jnp.sqrt(jnp.mean((y0 / scale) ** 2))
+    v0 = system.velocity(f0, y0)
+    d1 = jnp.sqrt(jnp.mean((v0 / scale) ** 2))
+    h0 = jnp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / jnp.where(d1 == 0.0, 1.0, d1))
+    h0 = jnp.minimum(jnp.minimum(h0, jnp.abs(t1 - t0)), max_step)
+    direction = jnp.where(t1 >= t0, 1.0, -1.0)
+    y1 = system.move(direction * h0 * f0, y0)
+    f1 = system.f(t0 + direction * h0, y1)
+    d2 = jnp.sqrt(jnp.mean(((system.velocity(f1, y1) - v0) / scale) ** 2)) / h0
+    p = method.error_order + 1
+    big = jnp.maximum(d1, d2)
+    h1 = jnp.where(big <= 1e-15, jnp.maximum(1e-6, h0 * 1e-3),
+                   (0.01 / jnp.where(big <= 1e-15, 1.0, big)) ** (1.0 / p))
+    h = jnp.minimum(jnp.minimum(100 * h0, h1), max_step)
+    return jnp.where(jnp.isfinite(d2), h, h0)
+
+
+#: status codes inside the adaptive loop
+_RUNNING, _MAX_STEPS, _UNDERFLOW, _NONFINITE = 0, 1, 2, 3
+
+
+def _compiled_adaptive(generator, method, action, coords, kind, has_args, buffer):
+    """Jitted ``start`` (f0 and the first step) and ``advance`` (fill one buffer) functions."""
+    jax = _jax()
+    jnp, lax = jax.numpy, jax.lax
+    k = method.error_order + 1
+
+    def system_for(args):
+        return JaxSystem(generator, action, coords, kind=kind, args=args if has_args else _NO_ARGS)
+
+    def start(y0, t0, t1, rtol, atol, max_step, args):
+        system = system_for(args)
+        f0 = system.f(t0, y0)
+        return f0, _initial_step(system, method, t0, y0, f0, t1, rtol, atol, max_step)
+
+    def advance(carry, t1, rtol, atol, max_step, max_steps, args):
+        system = system_for(args)
+        direction = jnp.where(t1 >= carry["t"], 1.0, -1.0)
+        T = jnp.zeros((buffer,), carry["t"].dtype)
+        Y = jnp.zeros((buffer,) + carry["y"].shape, carry["y"].dtype)
+
+        def cond(state):
+            c, _, _, count = state
+            return (direction * (t1 - c["t"]) > 0) & (c["status"] == _RUNNING) & (count < buffer)
+
+        def body(state):
+            c, T, Y, count = state
+            t, y, f0, h = c["t"], c["y"], c["f0"], c["h"]
+            attempts = c["attempts"] + 1
+            spacing = 10 * jnp.abs(jnp.nextafter(t, direction * jnp.inf) - t)
+            t_new = t + direction * h
+            t_new = jnp.where((direction * (t_new - t1) > 0) | (jnp.abs(t1 - t_new) < spacing),
+                              t1, t_new)
+            hs = t_new - t
+            y_new, e, stats = method.step(system, t, y, hs, f0)
+            f_new = stats["f_new"]
+            finite = jnp.isfinite(y_new).all() & jnp.isfinite(f_new).all()
+            err = _error_norm(method, system, y, y_new, e, rtol, atol)
+            err = jnp.where(finite, err, jnp.inf)
+            status = jnp.where(attempts > max_steps, _MAX_STEPS,
+                               jnp.where(h < spacing, _UNDERFLOW,
+                                         jnp.where(finite, _RUNNING, _NONFINITE)))
+            ok = status == _RUNNING
+            accept = ok & (err <= 1.0)
+            factor = SAFETY * jnp.maximum(err, 1e-10) ** (-PI_ALPHA / k) * c["err_prev"] ** (PI_BETA / k)
+            factor = jnp.minimum(MAX_FACTOR, jnp.maximum(MIN_FACTOR, factor))
+            factor = jnp.where(c["just_rejected"], jnp.minimum(1.0, factor), factor)
+            safe_err = jnp.where(jnp.isfinite(err) & (err > 0), err, 1.0)
+            shrink = jnp.maximum(MIN_FACTOR, SAFETY * safe_err ** (-1.0 / k))
+            new = dict(
+                t=jnp.where(accept, t_new, t),
+                y=jnp.where(accept, y_new, y),
+                f0=jnp.where(accept, f_new, f0),
+                h=jnp.where(accept, jnp.minimum(jnp.abs(hs) * factor, max_step),
+                            jnp.where(ok, jnp.abs(hs) * shrink, h)),
+                err_prev=jnp.where(accept, jnp.maximum(err, 1e-4), c["err_prev"]),
+                just_rejected=jnp.where(ok, ~accept, c["just_rejected"]),
+                attempts=attempts,
+                rejected=c["rejected"] + (ok & ~accept),
+                status=status,
+                fail_t=jnp.where(ok, c["fail_t"], t),
+                fail_h=jnp.where(ok, c["fail_h"], jnp.where(status == _NONFINITE, hs, h)),
+            )
+            # the slot is overwritten until a step is accepted into it
+            return new, T.at[count].set(t_new), Y.at[count].set(y_new), count + accept
+
+        carry, T, Y, count = lax.while_loop(cond, body, (carry, T, Y, jnp.asarray(0)))
+        return carry, T, Y, count
+
+    return jax.jit(start), jax.jit(advance)
+
+
+def _solve_adaptive(generator, y0, t0, t1, method, action, coords, kind, args, rtol, atol,
+                    first_step, max_step, max_steps, buffer, per_step):
+    jnp = _jax().numpy
+    rtol, atol = _check_positive(rtol, "rtol"), _check_positive(atol, "atol")
+    max_step = _check_positive(max_step, "max_step")
+    if first_step is not None:
+        first_step = _check_step(first_step)
+    buffer = int(buffer)
+    start, advance = _cached(_compiled_adaptive, generator, method, action, coords, kind,
+                             args is not None, buffer)
+    f0, h = start(y0, t0, t1, rtol, atol, max_step, args)
+    if first_step is not None:
+        h = jnp.asarray(first_step, dtype=h.dtype)
+    h = jnp.minimum(jnp.minimum(h, max_step), abs(t1 - t0))
+    carry = dict(t=jnp.asarray(t0, dtype=float), y=y0, f0=f0, h=h, err_prev=jnp.asarray(1e-4),
+                 just_rejected=jnp.asarray(False), attempts=jnp.asarray(0),
+                 rejected=jnp.asarray(0), status=jnp.asarray(_RUNNING),
+                 fail_t=jnp.asarray(t0, dtype=float), fail_h=jnp.asarray(0.0))
+    ts, ys = [jnp.asarray([t0])], [y0[None]]
+    direction = 1.0 if t1 >= t0 else -1.0
+    while True:
+        carry, T, Y, count = advance(carry, t1, rtol, atol, max_step, max_steps, args)
+        count = int(count)
+        ts.append(T[:count])
+        ys.append(Y[:count])
+        status, t_now = int(carry["status"]), float(carry["t"])
+        if status != _RUNNING or not direction * (t1 - t_now) > 0:
+            break
+    attempts = int(carry["attempts"])
+    # f0 and (without first_step) the initial-step probe, then each attempt
+    nfev = (1 if first_step is not None else 2) + per_step * attempts
+    failure = None
+    if status == _MAX_STEPS:
+        failure = f"step failed: max_steps = {max_steps} reached at t = {float(carry['fail_t'])!r}"
+        attempts -= 1  # the attempt over the limit was not taken
+        nfev -= per_step
+    elif status == _UNDERFLOW:
+        failure = (f"step failed: step size {float(carry['fail_h']):.3g} fell below the spacing of "
+                   f"floats at t = {float(carry['fail_t'])!r}")
+        nfev -= per_step
+    elif status == _NONFINITE:
+        tf, hf = float(carry["fail_t"]), float(carry["fail_h"])
+        failure = (f"step failed: the state became NaN or inf in the step from t = {tf!r} to "
+                   f"{tf + hf!r} (the generator returned NaN or inf, or the step is too large "
+                   "for the group's coordinate map)")
+    t = jnp.concatenate(ts)
+    return _finish(method, t, jnp.concatenate(ys), nfev, len(t) - 1, int(carry["rejected"]), failure)

@@ -1,0 +1,371 @@
+"""The compiled path (extra lieflow[jax]): agreement with NumPy, jit, vmap, grad.
+
+Skipped where JAX is not installed. The shipped problems' generators
+(tests/problems.py, lieflow.examples.example23) follow their input's namespace, so the
+same functions run on both paths; the first test checks they trace and agree.
+"""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+jax = pytest.importorskip("jax")
+
+import lieflow as lf  # noqa: E402
+from lieflow import compiled  # noqa: E402
+from lieflow.examples import example23  # noqa: E402
+from lieflow.methods import METHODS  # noqa: E402
+
+from problems import PROBLEMS  # noqa: E402
+
+compiled.setup()  # float64 on, before anything below is traced
+jnp = jax.numpy
+
+ADAPTIVE = sorted(n for n, m in METHODS.items() if getattr(m, "adaptive", False))
+
+
+# --- the shipped problems: their generators follow the input's namespace ----------
+
+#: name -> (NumPy generator, JAX generator, y0, action, t1); one function serves both
+CASES = {name: (p.generator, p.generator, p.y0, p.action, p.t1) for name, p in PROBLEMS.items()}
+CASES["example23"] = (example23.generator, example23.generator, example23.Y0, example23.ACTION, 2.0)
+ex23_jax = example23.generator
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+def test_transcriptions_equal_the_numpy_generators(case):
+    gen_np, gen_jax, y0, action, t1 = CASES[case]
+    rng = np.random.default_rng(1)
+    for t in (0.0, 0.37, t1):
+        y = y0 + 0.1 * rng.normal(size=y0.shape)
+        np.testing.assert_allclose(np.asarray(gen_jax(jnp.asarray(t), jnp.asarray(y))),
+                                   gen_np(t, y), rtol=1e-15, atol=1e-15)
+
+
+# --- agreement with the NumPy path ------------------------------------------------
+
+
+@pytest.mark.parametrize("case", sorted(CASES))
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_fixed_steps_agree_with_numpy(method, case):
+    gen_np, gen_jax, y0, action, t1 = CASES[case]
+    if type(action).__name__ not in METHODS[method].actions:
+        pytest.skip(f"{method} does not take {type(action).__name__}")
+    h = t1 / 23.5  # 24 steps, the last one shortened
+    ref = lf.solve(gen_np, y0, (0.0, t1), h=h, method=method, action=action)
+    sol = compiled.solve_jax(gen_jax, y0, (0.0, t1), h=h, method=method, action=action)
+    assert sol.success and ref.success, (sol.message, ref.message)
+    assert sol.y.shape == ref.y.shape == (25,) + y0.shape
+    np.testing.assert_array_equal(np.asarray(sol.t), ref.t)
+    np.testing.assert_allclose(np.asarray(sol.y), ref.y, rtol=0, atol=1e-12)
+    assert sol.nfev == ref.nfev and sol.n_steps == ref.n_steps == 24
+
+
+@pytest.mark.parametrize("method", ["rkmk4", "cg3", "cf4", "rkmk45", "rk4"])
+@pytest.mark.parametrize("case", ["so3_left", "sphere"])
+def test_integrate_agrees_with_numpy(method, case):
+    # the functional form: equal steps of (t1 - t0) / n_steps, final state only
+    gen_np, gen_jax, y0, action, t1 = CASES[case]
+    ref = lf.solve(gen_np, y0, (0.0, t1), h=t1 / 24, method=method, action=action)
+    yT = compiled.integrate(gen_jax, y0, 0.0, t1, 24, method=method, action=action)
+    np.testing.assert_allclose(np.asarray(yT), ref.y[-1], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ADAPTIVE)
+@pytest.mark.parametrize("case", ["example23", "se3_right"])
+def test_adaptive_steps_agree_with_numpy(method, case):
+    gen_np, gen_jax, y0, action, t1 = CASES[case]
+    kw = dict(method=method, action=action, rtol=1e-8, atol=1e-8)
+    ref = lf.solve(gen_np, y0, (0.0, t1), **kw)
+    # a small buffer, so that the compiled loop is refilled several times
+    sol = compiled.solve_jax(gen_jax, y0, (0.0, t1), buffer=16, **kw)
+    assert sol.success and ref.success, (sol.message, ref.message)
+    assert (len(sol.t), sol.n_rejected, sol.nfev) == (len(ref.t), ref.n_rejected, ref.nfev)
+    # the controller amplifies round-off in the step sizes a little
+    np.testing.assert_allclose(np.asarray(sol.t), ref.t, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(np.asarray(sol.y[-1]), ref.y[-1], rtol=0, atol=1e-12)
+    assert float(sol.t[-1]) == t1
+
+
+def test_adaptive_options_and_backward_integration():
+    kw = dict(method="rkmk45", action=example23.ACTION, rtol=1e-7, atol=1e-7)
+    for extra in (dict(first_step=1e-3), dict(max_step=0.05)):
+        ref = lf.solve(example23.generator, example23.Y0, (2.0, -1.0), **kw, **extra)
+        sol = compiled.solve_jax(ex23_jax, example23.Y0, (2.0, -1.0), **kw, **extra)
+        assert len(sol.t) == len(ref.t) and sol.nfev == ref.nfev
+        np.testing.assert_allclose(np.asarray(sol.t), ref.t, rtol=0, atol=1e-7)
+        np.testing.assert_allclose(np.asarray(sol.y[-1]), ref.y[-1], rtol=0, atol=1e-12)
+    sol = compiled.solve_jax(ex23_jax, example23.Y0, (0.0, 10.0), max_steps=50, **kw)
+    assert not sol.success and sol.status == -1 and "max_steps = 50" in sol.message
+    assert len(sol.t) == sol.n_steps + 1 <= 51
+
+
+def test_agreement_over_many_steps():
+    # 10^4 steps of Example 23: round-off differences stay far below 1e-12
+    ref = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), h=1e-3, method="rkmk4_opt",
+                   action=example23.ACTION)
+    sol = compiled.solve_jax(ex23_jax, example23.Y0, (0.0, 10.0), h=1e-3, method="rkmk4_opt",
+                             action=example23.ACTION)
+    np.testing.assert_allclose(np.asarray(sol.y[-1]), ref.y[-1], rtol=0, atol=1e-12)
+
+
+# --- failures, errors -------------------------------------------------------------
+
+
+def numpy_only(t, y):
+    """A generator written with NumPy: not traceable."""
+    return np.array([np.sin(y[2, 1]), 0.0, 1.0])
+
+
+def test_numpy_generator_is_a_clear_type_error():
+    with pytest.raises(TypeError, match="not traceable by JAX.*jax.numpy"):
+        compiled.integrate(numpy_only, example23.Y0, 0.0, 1.0, 10, action=example23.ACTION)
+    with pytest.raises(TypeError, match="jnp.where"):
+        compiled.solve_jax(lambda t, y: jnp.zeros(3) if t > 0.5 else jnp.ones(3), np.eye(3),
+                           (0, 1), h=0.1, action=example23.ACTION)
+
+
+def test_bad_input():
+    action = example23.ACTION
+    with pytest.raises(ValueError, match="n_steps"):
+        compiled.integrate(ex23_jax, np.eye(3), 0.0, 1.0, 0, action=action)
+    with pytest.raises(ValueError, match="shape"):
+        compiled.integrate(ex23_jax, np.eye(4), 0.0, 1.0, 5, action=action)
+    with pytest.raises(ValueError, match="shape"):
+        compiled.integrate(lambda t, y: jnp.zeros(4), np.eye(3), 0.0, 1.0, 5, action=action)
+    with pytest.raises(ValueError, match="action"):
+        compiled.integrate(ex23_jax, np.eye(3), 0.0, 1.0, 5)
+    with pytest.raises(ValueError, match="unknown method"):
+        compiled.integrate(ex23_jax, np.eye(3), 0.0, 1.0, 5, method="rkmk5", action=action)
+    with pytest.raises(ValueError, match="not an element"):
+        compiled.solve_jax(ex23_jax, 1.05 * np.eye(3), (0, 1), h=0.1, action=action)
+    with pytest.raises(ValueError, match="error estimate"):
+        compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), action=action)
+    with pytest.raises(ValueError, match="dense output"):
+        compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), method="rkmk45", action=action,
+                           dense_output=True)
+    with pytest.raises(ValueError, match="step h"):
+        compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), h=-0.1, action=action)
+
+
+def test_nan_generator_stops_and_keeps_the_steps_before():
+    def gen(t, y):
+        return jnp.where(t >= 0.55, jnp.nan, 1.0) * jnp.array([0.0, 0.0, 1.0])
+
+    sol = compiled.solve_jax(gen, np.eye(3), (0, 1), h=0.1, action=example23.ACTION)
+    assert not sol.success and sol.status == -1 and "NaN" in sol.message
+    assert "t = 0.5" in sol.message
+    np.testing.assert_allclose(np.asarray(sol.t), np.arange(6) * 0.1, atol=1e-15)
+    np.testing.assert_allclose(np.asarray(sol.y[-1]), lf.SO3.exp(np.array([0, 0, 0.5])), atol=1e-15)
+    adaptive = compiled.solve_jax(gen, np.eye(3), (0, 1), method="rkmk45", action=example23.ACTION)
+    assert not adaptive.success and "NaN" in adaptive.message
+    assert np.all(np.asarray(adaptive.t) < 0.55) and np.isfinite(np.asarray(adaptive.y)).all()
+
+
+def test_t0_equals_t1():
+    sol = compiled.solve_jax(ex23_jax, example23.Y0, (1.0, 1.0), h=0.1, action=example23.ACTION)
+    assert sol.success and sol.y.shape == (1, 3, 3)
+
+
+# --- jit, vmap, args -------------------------------------------------------------
+
+
+def gain_field(t, R, args):
+    """Example 23 scaled by a gain, plus a parameterised spin (args: a dict)."""
+    return args["gain"] * ex23_jax(t, R) + args["spin"] * jnp.cos(t)
+
+
+ARGS = {"gain": jnp.asarray(0.7), "spin": jnp.asarray([0.2, -0.1, 0.4])}
+
+
+def test_integrate_inside_jit_with_args_matches_numpy():
+    @jax.jit
+    def final(R0, args):
+        return compiled.integrate(gain_field, R0, 0.0, 1.5, 30, method="cf4",
+                                  action=lf.LeftAction(lf.SO3), args=args)
+
+    def gen_np(t, R):
+        return 0.7 * example23.generator(t, R) + np.array([0.2, -0.1, 0.4]) * np.cos(t)
+
+    ref = lf.solve(gen_np, example23.Y0, (0.0, 1.5), h=0.05, method="cf4", action=example23.ACTION)
+    np.testing.assert_allclose(np.asarray(final(example23.Y0, ARGS)), ref.y[-1], atol=1e-12)
+
+
+@pytest.mark.parametrize("method", ["rkmk4", "cg3", "rkmk45"])
+def test_vmap_over_initial_values_equals_a_loop(method):
+    rng = np.random.default_rng(3)
+    R0s = lf.SO3.exp(rng.normal(size=(5, 3)))
+
+    def final(R0):
+        return compiled.integrate(ex23_jax, R0, 0.0, 1.0, 20, method=method,
+                                  action=lf.LeftAction(lf.SO3))
+
+    batched = jax.jit(jax.vmap(final))(R0s)
+    loop = np.stack([np.asarray(final(R0)) for R0 in R0s])
+    np.testing.assert_allclose(np.asarray(batched), loop, rtol=0, atol=1e-14)
+
+
+def test_vmap_over_parameters_and_vectors():
+    m0 = PROBLEMS["sphere"].y0
+    gains = jnp.linspace(0.5, 1.5, 4)
+
+    def final(gain):
+        return compiled.integrate(lambda t, m, a: a * PROBLEMS["sphere"].generator(t, m), m0, 0.0, 1.0, 16,
+                                  method="rkmk4_opt", action=lf.LeftAction(lf.SO3), args=gain)
+
+    out = jax.vmap(final)(gains)
+    for gain, m in zip(np.asarray(gains), np.asarray(out)):
+        ref = lf.solve(lambda t, m: gain * PROBLEMS["sphere"].generator(t, m), m0, (0, 1),
+                       h=1 / 16, method="rkmk4_opt", action=lf.LeftAction(lf.SO3))
+        np.testing.assert_allclose(m, ref.y[-1], atol=1e-12)
+        assert abs(np.linalg.norm(m) - 1.0) < 1e-14  # the sphere is kept
+
+
+def test_compiled_function_is_reused():
+    compiled._CACHE.clear()
+    for _ in range(3):  # a new LeftAction each time, as users write it
+        compiled.integrate(ex23_jax, example23.Y0, 0.0, 1.0, 7, action=lf.LeftAction(lf.SO3))
+    assert len(compiled._CACHE) == 1
+
+
+# --- gradients --------------------------------------------------------------------
+
+#: every family (RKMK of several orders, the commutator method, Crouch-Grossman,
+#: commutator-free, the extrinsic baseline, an FSAL pair, and cf43 whose step takes logs)
+GRAD_METHODS = ["lie_euler", "rkmk4", "rkmk4_opt", "rkmk6", "cg3", "cf4", "rk4", "rkmk45", "cf43"]
+WEIGHTS = np.array([[0.3, -1.0, 0.5], [0.2, 0.7, -0.4], [1.1, -0.6, 0.9]])
+
+
+def vanishing_field(t, R, args):
+    """Zero at the start (R = I, t = 0): the first steps' stages all sit at u = 0."""
+    return args[0] * lf.SO3.vee(R - R.T) + args[1:] * t
+
+
+def example23_field(t, R, args):
+    """Example 23 scaled by a gain, plus a parameterised spin."""
+    return args[0] * ex23_jax(t, R) + args[1:] * jnp.cos(t)
+
+
+def check_gradient(loss, x, rel=1e-6, delta=1e-5, atol=0.0):
+    """jax.grad(loss)(x) against central differences, relative to the largest entry
+    (``atol`` for gradients that vanish, where the differences are round-off)."""
+    g = np.asarray(jax.jit(jax.grad(loss))(x))
+    assert np.isfinite(g).all(), g
+    f = jax.jit(loss)
+    fd = np.zeros(x.size)
+    for i in range(x.size):
+        e = np.zeros(x.size)
+        e[i] = delta
+        e = e.reshape(x.shape)
+        fd[i] = (float(f(x + e)) - float(f(x - e))) / (2 * delta)
+    fd = fd.reshape(x.shape)
+    assert np.abs(g - fd).max() <= rel * np.abs(fd).max() + atol, (g, fd)
+    return g
+
+
+@pytest.mark.parametrize("field, method", [("vanishing", m) for m in GRAD_METHODS] +
+                         [("example23", m) for m in ("rkmk4", "rkmk4_opt", "cf4", "cf43")])
+def test_gradients_match_finite_differences(field, method):
+    """d loss / d (tangent perturbation of R0, generator parameters), one grad for both."""
+    gen, R0 = (vanishing_field, np.eye(3)) if field == "vanishing" else (example23_field,
+                                                                         example23.Y0)
+    p0 = np.array([0.8, 0.3, -0.2, 0.5])
+
+    def loss(x):  # x = (eps, params): R0 <- exp(eps) R0, evaluated at eps = 0
+        R = compiled.integrate(gen, lf.SO3.exp(x[:3]) @ R0, 0.0, 1.0, 12, method=method,
+                               action=lf.LeftAction(lf.SO3), args=x[3:])
+        return jnp.sum(WEIGHTS * R)
+
+    g = check_gradient(loss, jnp.concatenate([jnp.zeros(3), p0]))
+    assert np.abs(g[:3]).max() > 1e-3 and np.abs(g[3:]).max() > 1e-3
+
+
+def test_gradient_through_se3_with_pure_translation_at_the_start():
+    # omega = 0 at the start: SE(3)'s c_theta, d_theta and half_cot all at theta = 0
+    def gen(t, g, v):
+        return jnp.concatenate([v, t * lf.SO3.vee(g[:3, :3] - g[:3, :3].T) + 0.1 * t * v])
+
+    def loss(v):
+        # (rkmk_midpoint: one dexpinv per step; rkmk4's gradient takes 15 s to compile)
+        g = compiled.integrate(gen, np.eye(4), 0.0, 1.0, 10, method="rkmk_midpoint",
+                               action=lf.RightAction(lf.SE3), args=v)
+        return jnp.sum(g[:3, :] ** 2) + jnp.sum(g[:3, :3] * WEIGHTS)
+
+    check_gradient(loss, jnp.asarray([0.5, -0.3, 0.2]))
+
+
+def test_gradient_with_respect_to_the_final_time():
+    def loss(t1):
+        R = compiled.integrate(ex23_jax, example23.Y0, 0.0, t1, 20, action=lf.LeftAction(lf.SO3))
+        return jnp.sum(WEIGHTS * R)
+
+    check_gradient(loss, jnp.asarray(1.3), rel=1e-6, delta=1e-6)
+
+
+@pytest.mark.parametrize("group, u", [
+    (lf.SO3, np.zeros(3)), (lf.SO3, np.array([1e-9, 0, 0])),
+    (lf.SO3, np.array([0.0, 0.0, np.pi - 1e-6])), (lf.SO3, np.array([0.3, -0.2, 0.5])),
+    (lf.SE3, np.zeros(6)), (lf.SE3, np.array([0.3, -0.2, 0.1, 0, 0, 0])),
+    (lf.SE3, np.array([0.3, -0.2, 0.1, 0.0, 3.1, 0.0])),
+    (lf.SO2, np.zeros(1)), (lf.SE2, np.zeros(3)), (lf.SE2, np.array([0.2, 0.1, 0.0])),
+])
+def test_kernel_gradients_have_no_nan(group, u):
+    """exp, log, dexp, dexpinv at u = 0 (every RKMK step starts there), tiny and near pi."""
+    v = np.linspace(0.3, -0.4, group.dim)
+    weights = np.linspace(-1, 1, group.n ** 2).reshape(group.n, group.n)
+
+    def f(x):  # exp, both dexpinv, dexp: a wrong or NaN gradient in any shows in the sum
+        return (jnp.sum(group.exp(x) * weights)
+                + jnp.sum(group.dexpinv(x, v, "right") ** 2 + 0.7 * group.dexpinv(x, v, "left"))
+                + jnp.sum(group.dexp(x, v, "right") * v))
+
+    check_gradient(f, jnp.asarray(u), rel=1e-6, delta=1e-6, atol=1e-8)
+    # log, differentiated at the element exp(u) (through the matrix entries)
+    near_pi = group in (lf.SO3, lf.SE3) and np.linalg.norm(u[-3:]) > 3
+    g = jax.jit(jax.grad(lambda x: jnp.sum(group.log(group.exp(x)) * v)))(jnp.asarray(u))
+    assert np.isfinite(np.asarray(g)).all()
+    if not near_pi:  # log(exp(u)) = u there, so the gradient is v
+        np.testing.assert_allclose(np.asarray(g), v, atol=1e-8)
+
+
+# --- float32 and the public hooks --------------------------------------------------
+
+
+def test_float32_when_x64_is_off():
+    code = (
+        "import numpy as np, jax, lieflow as lf; from lieflow import compiled;"
+        "from lieflow.examples import example23 as ex; import jax.numpy as jnp\n"
+        "def g(t, y):\n"
+        "    A = 3.0 * jnp.sin(y - y.T); X = A @ y + y.T @ A\n"
+        "    return jnp.stack([X[2, 1], X[0, 2], X[1, 0]])\n"
+        "R = compiled.integrate(g, ex.Y0, 0.0, 10.0, 1000, action=ex.ACTION)\n"
+        "assert R.dtype == jnp.float32, R.dtype\n"
+        "R = np.asarray(R, dtype=float)\n"
+        "print(ex.error(ex.reference(), R), np.linalg.norm(R.T @ R - np.eye(3)))\n")
+    env = dict(os.environ, JAX_ENABLE_X64="0", JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    error, defect = map(float, out.stdout.split())
+    assert error < 2e-4 and defect < 1e-4  # float64: 8.3e-7 and 1e-14
+
+
+hooked = pytest.mark.skipif(not hasattr(lf, "integrate"),
+                            reason="lf.integrate / backend='jax' hook not applied yet")
+
+
+@hooked
+def test_public_api():
+    assert lf.integrate is compiled.integrate
+    sol = lf.solve(ex23_jax, example23.Y0, (0.0, 1.0), h=0.1, action=example23.ACTION, backend="jax")
+    ref = lf.solve(example23.generator, example23.Y0, (0.0, 1.0), h=0.1, action=example23.ACTION)
+    np.testing.assert_allclose(np.asarray(sol.y), ref.y, atol=1e-12)
+    assert type(sol.y).__module__.startswith("jax")
+    # a JAX y0 picks the compiled path by itself
+    auto = lf.solve(ex23_jax, jnp.asarray(example23.Y0), (0.0, 1.0), h=0.1, action=example23.ACTION)
+    assert type(auto.y).__module__.startswith("jax")
+    with pytest.raises(ValueError, match="backend"):
+        lf.solve(ex23_jax, example23.Y0, (0.0, 1.0), h=0.1, action=example23.ACTION, backend="torch")

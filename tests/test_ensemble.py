@@ -1,0 +1,245 @@
+"""lieflow.solve_ensemble: many trajectories at once, NumPy (broadcast) and JAX (vmap)."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import lieflow as lf
+from lieflow._backend import namespace
+from lieflow.ensemble import solve_ensemble
+from lieflow.examples import example23
+from lieflow.methods import METHODS
+
+from problems import PROBLEMS
+
+ACTION = example23.ACTION
+
+
+def ex23_batched(t, y):
+    """Example 23 for a point or a batch, NumPy or JAX (``...`` indexing, ``namespace``)."""
+    xp = namespace(y)
+    yt = xp.swapaxes(y, -1, -2)
+    A = 3.0 * xp.sin(y - yt)
+    X = A @ y + yt @ A
+    return xp.stack([X[..., 2, 1], X[..., 0, 2], X[..., 1, 0]], axis=-1)
+
+
+def scaled(t, y, args):
+    """Example 23 times a per-trajectory gain (args: (N,) on NumPy, a scalar under vmap)."""
+    xp = namespace(y, args)
+    return xp.asarray(args)[..., None] * ex23_batched(t, y)
+
+
+INERTIA = np.array([2.0, 1.0, 2.0 / 3.0])
+
+
+def sphere_batched(t, m):
+    xp = namespace(m)
+    forcing = xp.stack([0.0 * t, 1.5 * xp.cos(2 * t), 0.5 * t])
+    return -m / INERTIA + forcing
+
+
+def random_rotations(n, seed=0):
+    return lf.SO3.exp(np.random.default_rng(seed).normal(size=(n, 3)))
+
+
+def loop(generator, y0s, t_span, h, method, action=ACTION):
+    """The same trajectories one by one with lf.solve, stacked as (time, N, ...)."""
+    sols = [lf.solve(generator, y0, t_span, h=h, method=method, action=action) for y0 in y0s]
+    return sols[0].t, np.stack([s.y for s in sols], axis=1)
+
+
+def test_batched_generators_equal_the_shipped_ones():
+    R = random_rotations(4)
+    np.testing.assert_allclose(ex23_batched(0.3, R), [example23.generator(0.3, r) for r in R],
+                               atol=1e-15)
+    m = np.array([[0.6, 0.0, 0.8], [0.0, 1.0, 0.0]])
+    np.testing.assert_allclose(sphere_batched(0.7, m),
+                               [PROBLEMS["sphere"].generator(0.7, v) for v in m], atol=1e-15)
+
+
+@pytest.mark.parametrize("method", sorted(METHODS))
+def test_numpy_ensemble_equals_a_loop(method):
+    R0s = random_rotations(6)
+    t, ref = loop(example23.generator, R0s, (0.0, 1.0), 0.07, method)
+    ens = solve_ensemble(ex23_batched, R0s, (0.0, 1.0), h=0.07, method=method, action=ACTION)
+    assert ens.success and ens.status == 0, ens.message
+    assert ens.y.shape == (len(ens.t), 6, 3, 3) == ref.shape
+    np.testing.assert_array_equal(ens.t, t)
+    np.testing.assert_allclose(ens.y, ref, rtol=0, atol=1e-13)
+
+
+def test_numpy_ensemble_of_vectors_and_parameters():
+    m0 = np.array([[np.cos(1.1), 0.0, np.sin(1.1)], [0.0, 0.6, 0.8], [1.0, 0.0, 0.0]])
+    ens = solve_ensemble(sphere_batched, m0, (0.0, 2.0), n_steps=40, method="rkmk4_opt",
+                         action=lf.LeftAction(lf.SO3))
+    t, ref = loop(PROBLEMS["sphere"].generator, m0, (0.0, 2.0), 0.05, "rkmk4_opt",
+                  lf.LeftAction(lf.SO3))
+    np.testing.assert_allclose(ens.y, ref, atol=1e-13)
+    np.testing.assert_allclose(np.linalg.norm(ens.y, axis=-1), 1.0, atol=1e-14)
+    # one initial value, many parameter sets
+    gains = np.array([0.5, 1.0, 2.0])
+    R0 = np.broadcast_to(example23.Y0, (3, 3, 3))
+    ens = solve_ensemble(scaled, R0, (0.0, 1.0), h=0.1, action=ACTION, args=gains, save="final")
+    assert ens.t.tolist() == [0.0, 1.0] and ens.y.shape == (2, 3, 3, 3)
+    for k, gain in enumerate(gains):
+        ref = lf.solve(lambda t, y: gain * example23.generator(t, y), example23.Y0, (0, 1), h=0.1,
+                       action=ACTION)
+        np.testing.assert_allclose(ens.y[-1, k], ref.y[-1], atol=1e-13)
+
+
+def test_bad_input():
+    R0s = random_rotations(3)
+    with pytest.raises(ValueError, match="backend"):
+        solve_ensemble(ex23_batched, R0s, (0, 1), h=0.1, action=ACTION, backend="torch")
+    with pytest.raises(ValueError, match="exactly one of h"):
+        solve_ensemble(ex23_batched, R0s, (0, 1), action=ACTION)
+    with pytest.raises(ValueError, match="leading trajectory axis"):
+        solve_ensemble(ex23_batched, np.ones(3), (0, 1), h=0.1, action=ACTION)
+    with pytest.raises(ValueError, match="shape"):
+        solve_ensemble(ex23_batched, np.ones((3, 4, 4)), (0, 1), h=0.1, action=ACTION)
+    bad = R0s.copy()
+    bad[1, 0, 0] += 0.1
+    with pytest.raises(ValueError, match=r"y0s\[1\] is not an element"):
+        solve_ensemble(ex23_batched, bad, (0, 1), h=0.1, action=ACTION)
+    with pytest.raises(ValueError, match="save"):
+        solve_ensemble(ex23_batched, R0s, (0, 1), h=0.1, action=ACTION, save="some")
+
+
+def test_numpy_ensemble_failure_keeps_the_steps_before():
+    def gen(t, y):
+        xi = np.tile([0.0, 0.0, 1.0], (y.shape[0], 1))
+        if t >= 0.35:
+            xi[2] = np.nan
+        return xi
+
+    ens = solve_ensemble(gen, random_rotations(4), (0, 1), h=0.1, method="lie_euler", action=ACTION)
+    assert not ens.success and ens.status == -1
+    assert "1 of 4 trajectories (first: index 2)" in ens.message and "t = 0.4" in ens.message
+    assert len(ens.t) == 5 and np.isfinite(ens.y).all()
+
+
+def test_import_lieflow_does_not_import_jax():
+    code = ("import sys, numpy as np, lieflow as lf\n"
+            "from lieflow.ensemble import solve_ensemble\n"
+            "from lieflow import compiled\n"
+            "R = lf.SO3.exp(np.zeros((2, 3)))\n"
+            "e = solve_ensemble(lambda t, y: np.ones((2, 3)), R, (0, 1), h=0.5, action=lf.SO3)\n"
+            "assert e.success\n"
+            "assert not any(m == 'jax' or m.startswith('jax.') for m in sys.modules), 'jax imported'\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         env=dict(os.environ))
+    assert out.returncode == 0, out.stderr
+
+
+# --- the JAX backend ------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def jax():
+    jax = pytest.importorskip("jax")
+    from lieflow import compiled
+
+    compiled.setup()
+    return jax
+
+
+@pytest.mark.parametrize("method", ["rkmk4", "rkmk4_opt", "cg3", "cf4", "rk4", "rkmk45"])
+def test_jax_ensemble_equals_numpy_ensemble(jax, method):
+    R0s = random_rotations(5, seed=2)
+    kw = dict(h=0.07, method=method, action=ACTION)
+    ref = solve_ensemble(ex23_batched, R0s, (0.0, 1.0), **kw)
+    ens = solve_ensemble(ex23_batched, R0s, (0.0, 1.0), backend="jax", **kw)
+    assert ens.success and ens.backend == "jax" and type(ens.y).__module__.startswith("jax")
+    assert ens.y.shape == ref.y.shape == (len(ref.t), 5, 3, 3) and ens.nfev == ref.nfev
+    np.testing.assert_allclose(np.asarray(ens.t), ref.t, rtol=0, atol=0)
+    np.testing.assert_allclose(np.asarray(ens.y), ref.y, rtol=0, atol=1e-12)
+    final = solve_ensemble(ex23_batched, R0s, (0.0, 1.0), backend="jax", save="final", **kw)
+    np.testing.assert_allclose(np.asarray(final.y[-1]), ref.y[-1], rtol=0, atol=1e-12)
+    assert final.y.shape == (2, 5, 3, 3)
+
+
+def test_jax_ensemble_with_parameters(jax):
+    jnp = jax.numpy
+    gains = np.array([0.5, 1.0, 2.0, 3.0])
+    R0s = random_rotations(4, seed=5)
+    ref = solve_ensemble(scaled, R0s, (0.0, 1.0), n_steps=12, action=ACTION, args=gains)
+    ens = solve_ensemble(scaled, R0s, (0.0, 1.0), n_steps=12, action=ACTION, args=gains,
+                         backend="jax")
+    np.testing.assert_allclose(np.asarray(ens.y), ref.y, atol=1e-12)
+    # a pytree of parameters: batched gain, shared offset (args_axis as vmap's in_axes)
+
+    def gen(t, y, p):
+        return p["gain"] * ex23_batched(t, y) + p["offset"]
+
+    params = {"gain": jnp.asarray(gains), "offset": jnp.asarray([0.1, 0.0, -0.2])}
+    ens = solve_ensemble(gen, R0s, (0.0, 1.0), n_steps=12, action=ACTION, args=params,
+                         args_axis={"gain": 0, "offset": None}, backend="jax", save="final")
+    for k in range(4):
+        r = lf.solve(lambda t, y: gains[k] * example23.generator(t, y) + np.array([0.1, 0.0, -0.2]),
+                     R0s[k], (0, 1), h=1 / 12, action=ACTION)
+        np.testing.assert_allclose(np.asarray(ens.y[-1, k]), r.y[-1], atol=1e-12)
+
+
+def test_jax_ensemble_of_vectors(jax):
+    m0 = np.array([[np.cos(1.1), 0.0, np.sin(1.1)], [0.0, 0.6, 0.8]])
+    kw = dict(n_steps=30, method="cf4", action=lf.LeftAction(lf.SO3))
+    ref = solve_ensemble(sphere_batched, m0, (0.0, 2.0), **kw)
+    ens = solve_ensemble(sphere_batched, m0, (0.0, 2.0), backend="jax", **kw)
+    np.testing.assert_allclose(np.asarray(ens.y), ref.y, atol=1e-12)
+
+
+def test_jax_ensemble_failure(jax):
+    jnp = jax.numpy
+
+    def gen(t, y, k):  # trajectory 2 goes NaN from t = 0.35 on
+        bad = (k == 2) & (t >= 0.35)
+        return jnp.where(bad, jnp.nan, 1.0) * jnp.array([0.0, 0.0, 1.0])
+
+    R0s = random_rotations(4)
+    ens = solve_ensemble(gen, R0s, (0, 1), h=0.1, method="lie_euler", action=ACTION,
+                         args=np.arange(4), backend="jax")
+    assert not ens.success and ens.status == -1 and "first: index 2" in ens.message
+    assert len(ens.t) == 5 and np.isfinite(np.asarray(ens.y)).all()
+    final = solve_ensemble(gen, R0s, (0, 1), h=0.1, method="lie_euler", action=ACTION,
+                           args=np.arange(4), backend="jax", save="final")
+    assert not final.success and "1 of 4 trajectories" in final.message
+
+
+def test_jax_ensemble_needs_a_traceable_generator(jax):
+    with pytest.raises(TypeError, match="jax.numpy"):
+        solve_ensemble(lambda t, y: np.array([np.sin(y[2, 1]), 0.0, 1.0]), random_rotations(2),
+                       (0, 1), h=0.1, action=ACTION, backend="jax")
+
+
+def test_jax_ensemble_split_over_two_cpu_devices():
+    pytest.importorskip("jax")
+    code = (
+        "import numpy as np, jax, lieflow as lf\n"
+        "from lieflow import compiled; compiled.setup()\n"
+        "from lieflow.ensemble import solve_ensemble\n"
+        "from test_ensemble import ex23_batched\n"
+        "assert len(jax.devices()) == 2\n"
+        "def gen(t, y, p):\n"
+        "    return p['gain'] * ex23_batched(t, y) + p['offset']\n"
+        "R0s = lf.SO3.exp(np.random.default_rng(0).normal(size=(5, 3)))\n"
+        "p = {'gain': np.linspace(0.5, 1.5, 5), 'offset': np.array([0.1, 0.0, -0.2])}\n"
+        "kw = dict(n_steps=10, action=lf.SO3, args=p, args_axis={'gain': 0, 'offset': None})\n"
+        "ens = solve_ensemble(gen, R0s, (0, 1), backend='jax', **kw)\n"
+        "one = solve_ensemble(gen, R0s, (0, 1), backend='jax', devices=jax.devices()[:1], **kw)\n"
+        "ref = solve_ensemble(lambda t, y, q: q['gain'][:, None] * ex23_batched(t, y) + q['offset'],"
+        " R0s, (0, 1), **kw)\n"
+        "assert ens.y.shape == (11, 5, 3, 3), ens.y.shape\n"
+        "np.testing.assert_allclose(np.asarray(ens.y), ref.y, atol=1e-12)\n"
+        "np.testing.assert_allclose(np.asarray(one.y), ref.y, atol=1e-12)\n"
+        "fin = solve_ensemble(gen, R0s, (0, 1), backend='jax', save='final', **kw)\n"
+        "np.testing.assert_allclose(np.asarray(fin.y[-1]), ref.y[-1], atol=1e-12)\n")
+    env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
+               JAX_PLATFORMS="cpu",
+               PYTHONPATH=os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
