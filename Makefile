@@ -21,6 +21,9 @@ demo: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/example23.py
+	$(PY) benchmarks/second_order.py
+	$(PY) benchmarks/adaptive.py
+	$(PY) benchmarks/compiled.py
 
 clean:
 	rm -rf $(VENV) results
