@@ -214,18 +214,24 @@ def parse_args(argv, doc, defaults):
     return parser.parse_args(argv)
 
 
-def main(argv=None):
-    args = parse_args(argv, __doc__, {"t1": T1, "method": "rkmk4_opt", "h": 0.01})
-    print(__doc__.split("\n\n")[0])
+def simulate_and_summarise(argv, doc, run_flight, calls="accel calls"):
+    """Shared head of the aircraft examples' ``main``: parse, fly, print the summary."""
+    args = parse_args(argv, doc, {"t1": T1, "method": "rkmk4_opt", "h": 0.01})
+    print(doc.split("\n\n")[0])
     start = time.perf_counter()
-    sol = run(args.method, args.h, args.t1)
+    sol = run_flight(args.method, args.h, args.t1)
     seconds = time.perf_counter() - start
     if not sol.success:
         raise SystemExit(sol.message)
     print(f"{args.method}, h = {args.h:g}, t in [0, {args.t1:g}]: {len(sol.t) - 1} steps, "
-          f"{sol.nfev} accel calls, {seconds:.2f} s")
+          f"{sol.nfev} {calls}, {seconds:.2f} s")
     for key, value in summary(sol).items():
         print(f"  {key}: {value}")
+    return args, sol
+
+
+def main(argv=None):
+    args, sol = simulate_and_summarise(argv, __doc__, run)
     ref = reference_solution(args.t1)
     angle, distance = pose_error(ref.g[-1], sol.g[-1])
     print(f"  error against DOP853 at t1: attitude {angle:.2e} rad, position {distance:.2e} m")

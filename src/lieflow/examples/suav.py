@@ -24,7 +24,6 @@ Run ``python -m lieflow.examples.suav [--t1 T] [--method M] [--h H] [--plot FILE
 
 from __future__ import annotations
 
-import time
 
 import numpy as np
 
@@ -61,17 +60,7 @@ def agreement(a, b):
 
 
 def main(argv=None):
-    args = multirotor.parse_args(argv, __doc__, {"t1": multirotor.T1, "method": "rkmk4_opt", "h": 0.01})
-    print(__doc__.split("\n\n")[0])
-    start = time.perf_counter()
-    sol = run(args.method, args.h, args.t1)
-    seconds = time.perf_counter() - start
-    if not sol.success:
-        raise SystemExit(sol.message)
-    print(f"{args.method}, h = {args.h:g}, t in [0, {args.t1:g}]: {len(sol.t) - 1} steps, "
-          f"{sol.nfev} generator calls, {seconds:.2f} s")
-    for key, value in multirotor.summary(sol).items():
-        print(f"  {key}: {value}")
+    args, sol = multirotor.simulate_and_summarise(argv, __doc__, run, calls="generator calls")
     ref = multirotor.reference_solution(args.t1)
     velocity = multirotor.run(args.method, args.h, args.t1)
     for name, flight in (("momentum form (this example)", sol), ("velocity form (multirotor)", velocity)):
