@@ -10,7 +10,7 @@ is the state at ``t[k]``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -63,7 +63,6 @@ class Solution:
     y_events: list | None = None
     n_steps: int = 0
     n_rejected: int = 0
-    extras: dict = field(default_factory=dict, repr=False)
 
     def __repr__(self):
         return (f"Solution(method={self.method!r}, success={self.success}, steps={self.n_steps}, "
