@@ -57,7 +57,8 @@ HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # the helpers of benchmarks/example23.py
     sys.path.insert(0, str(HERE))
 
-from example23 import LielabField, checked, machine, measure, time_to_error  # noqa: E402
+from example23 import (LielabField, checked, guarded_lielab_jobs, machine, measure,  # noqa: E402
+                       time_to_error)
 
 import lieflow as lf  # noqa: E402
 from lieflow.examples import example23 as ex  # noqa: E402
@@ -230,19 +231,12 @@ def lielab_job(lielab, problem, coefficients, tol, reference):
 
 def lielab_jobs(reference):
     """``(jobs, None)``, or ``([], reason)`` when lielab is absent or cannot run the problems."""
-    try:
-        import lielab
-    except ImportError as err:
-        return [], f"lielab not installed ({err})"
-    try:
-        jobs = [lielab_job(lielab, problem, c, tol, reference)
+    def build(lielab):
+        return [lielab_job(lielab, problem, c, tol, reference)
                 for problem in ("example23", "multirotor") for c in LIELAB_COEFFICIENTS for tol in TOLS]
-        for problem_first in (jobs[0], jobs[len(LIELAB_COEFFICIENTS) * len(TOLS)]):
-            run, finish = problem_first
-            finish(run(), 1.0)  # a trial run of each problem: an API change shows here
-    except Exception as err:  # e.g. another lielab version's API
-        return [], f"lielab {getattr(lielab, '__version__', '?')} could not run: {type(err).__name__}: {err}"
-    return jobs, None
+
+    # a trial run of each problem's first job
+    return guarded_lielab_jobs(build, lambda jobs: (jobs[0], jobs[len(LIELAB_COEFFICIENTS) * len(TOLS)]))
 
 
 # --- evaluation --------------------------------------------------------------------------

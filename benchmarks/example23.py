@@ -142,19 +142,26 @@ def lielab_job(lielab, h):
     return run, finish
 
 
-def lielab_jobs(hs):
-    """``(jobs, None)``, or ``([], reason)`` when lielab is absent or cannot run the problem."""
+def guarded_lielab_jobs(build, trials):
+    """``(jobs, None)`` from ``build(lielab)``, or ``([], reason)`` when lielab is absent or
+    a trial run of ``trials(jobs)`` fails (an API change shows here, not mid-benchmark)."""
     try:
         import lielab
     except ImportError as err:
         return [], f"lielab not installed ({err})"
     try:
-        jobs = [lielab_job(lielab, h) for h in hs]
-        run, finish = jobs[0]
-        finish(run(), 1.0)  # a trial run: an API change shows here, not mid-benchmark
+        jobs = build(lielab)
+        for run, finish in trials(jobs):
+            finish(run(), 1.0)
     except Exception as err:  # e.g. another lielab version's API
         return [], f"lielab {getattr(lielab, '__version__', '?')} could not run: {type(err).__name__}: {err}"
     return jobs, None
+
+
+def lielab_jobs(hs):
+    """``(jobs, None)``, or ``([], reason)`` when lielab is absent or cannot run the problem."""
+    return guarded_lielab_jobs(lambda lielab: [lielab_job(lielab, h) for h in hs],
+                               lambda jobs: jobs[:1])
 
 
 def select(rows, solver, method):
