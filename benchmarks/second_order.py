@@ -45,10 +45,13 @@ LIEFLOW_RUNS = {("rkmk4", "semidirect"): (0.04, 0.02, 0.01), ("rkmk4", "direct")
                 ("rkmk6", "semidirect"): (0.2, 0.1, 0.05), ("rkmk6", "direct"): (0.2, 0.1, 0.05),
                 ("rk4", "direct"): (0.04, 0.02, 0.01)}
 #: (method, formulation) -> rtol = atol of adaptive runs
-LIEFLOW_ADAPTIVE = {("rkmk87", "semidirect"): (1e-6, 1e-7, 1e-8), ("rkmk87", "direct"): (1e-6, 1e-7, 1e-8),
-                    ("rkmk45", "direct"): (1e-8, 1e-9, 1e-10)}
+#: (half-decade steps near the target: error against tolerance is far from a power law
+#: there, for every solver, so decade steps would misplace the crossing)
+LIEFLOW_ADAPTIVE = {("rkmk87", "semidirect"): (1e-6, 5e-7, 2e-7, 1e-7, 1e-8),
+                    ("rkmk87", "direct"): (1e-6, 5e-7, 2e-7, 1e-7, 1e-8),
+                    ("rkmk45", "direct"): (1e-8, 5e-9, 2e-9, 1e-9, 1e-10)}
 SCIPY_METHODS = ("DOP853", "RK45")
-TOLS = (1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11)
+TOLS = (1e-6, 5e-7, 2e-7, 1e-7, 5e-8, 2e-8, 1e-8, 1e-9, 1e-10, 1e-11)
 REPEATS = 3
 TARGET_ERROR = 1e-8
 TARGET_RATIO = 1.0

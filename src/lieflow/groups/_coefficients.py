@@ -35,6 +35,7 @@ at 2.0, 5.6e-16 and 1.3e-15), hence switches between 1 and 2.6; ``sinc`` and
 
 from __future__ import annotations
 
+import bisect
 import math
 
 from fractions import Fraction
@@ -104,6 +105,14 @@ class Coefficient:
         self.exact_series = tuple(numerator(2 * m + power) for m in range(terms))
         self.series = tuple(float(c) for c in self.exact_series)
         self._last, self._rest = self.series[-1], self.series[-2::-1]  # Horner's order
+        # The scalar path sums only the terms an angle needs: with k terms the first one
+        # left out, c_k theta2**k, is below 2**-57 |c_0| for theta2 <= _bounds[k - 1]
+        # (the coefficients fall off geometrically, so the whole tail is too).
+        c0 = abs(self.exact_series[0])
+        self._bounds = [float((Fraction(1, 2**57) * c0 / abs(c)) ** (1.0 / k))
+                        for k, c in enumerate(self.exact_series[1:], start=1)] + [math.inf]
+        self._horner = [self.series[k::-1] for k in range(terms)]
+        self._memo = (math.nan, math.nan)  # (theta2, value) of the last scalar call
 
     def taylor(self, theta2):
         """The series branch alone: ``sum_m series[m] theta2**m`` (Horner)."""
@@ -115,8 +124,15 @@ class Coefficient:
     def __call__(self, theta2):
         """``f(theta)`` for ``theta2 = theta**2 >= 0`` (any shape, NumPy or JAX)."""
         if type(theta2) is float:
-            # one angle from a component kernel (lieflow._backend.components): a float back
-            return self._scalar(theta2)
+            # one angle from a component kernel (lieflow._backend.components): a float
+            # back. The kernels of one RKMK stage (exp(U), dexpinv_U) share the angle, so
+            # the last value is kept (one tuple, replaced whole: safe across threads).
+            memo = self._memo
+            if memo[0] == theta2:
+                return memo[1]
+            value = self._scalar(theta2)
+            self._memo = (theta2, value)
+            return value
         if type(theta2) in _SCALARS or (type(theta2) is np.ndarray and theta2.ndim == 0):
             # one angle (every unbatched step): the same formulas on floats, through the
             # math module, cost a tenth of the array path's per-call overhead
@@ -131,7 +147,11 @@ class Coefficient:
     def _scalar(self, t2):
         """The value for one float ``t2``, through the math module."""
         if t2 < self.switch2:
-            return self.taylor(t2)
+            coefficients = self._horner[bisect.bisect_left(self._bounds, t2)]
+            total = coefficients[0]
+            for c in coefficients[1:]:
+                total = total * t2 + c
+            return total
         if t2 < math.inf:
             return self.closed(math, math.sqrt(t2))
         return math.nan  # as the array path does for inf or NaN, not math's ValueError

@@ -47,11 +47,13 @@ def _bernoulli_coefficients(n_terms: int) -> np.ndarray:
     return np.array([float(bernoulli(k) / Fraction(exact_factorial(k))) for k in range(n_terms)])
 
 
-def _side_sign(side: str) -> float:
-    if side == "left":
-        return -1.0
+def _oriented(u, side: str):
+    """``u`` for the right-trivialised kernels: ``u`` for ``side="right"``, ``-u`` for
+    ``"left"`` (the left derivatives are the right ones at ``-u``)."""
     if side == "right":
-        return 1.0
+        return asarray(u)
+    if side == "left":
+        return -asarray(u)
     raise ValueError(f"side must be 'left' or 'right', got {side!r}")
 
 
@@ -171,11 +173,10 @@ class LieGroup:
     # --- derivative of exp ----------------------------------------------------
     def dexp(self, u, v, side: str = "left", order: int | None = None):
         """``dexp_{u,side}(v)`` (module docstring); ``order`` truncates the series at ``ad_u^order``."""
-        s = _side_sign(side)
-        u = asarray(u)
+        u = _oriented(u, side)
         if order is not None:
-            return self._series(s * u, v, _dexp_coefficients(order + 1), order + 1)
-        return self._dexp_right(s * u, v)
+            return self._series(u, v, _dexp_coefficients(order + 1), order + 1)
+        return self._dexp_right(u, v)
 
     def dexpinv(self, u, v, side: str = "left", order: int | None = None):
         """``dexpinv_{u,side}(v)``, the inverse of :meth:`dexp`.
@@ -183,11 +184,10 @@ class LieGroup:
         ``order`` keeps the Bernoulli series up to ``ad_u^order`` (RKMK of order p needs
         ``order >= p - 2``, REFERENCES 1.2); ``None`` gives the exact value.
         """
-        s = _side_sign(side)
-        u = asarray(u)
+        u = _oriented(u, side)
         if order is not None:
-            return self._series(s * u, v, _bernoulli_coefficients(order + 1), order + 1)
-        return self._dexpinv_right(s * u, v)
+            return self._series(u, v, _bernoulli_coefficients(order + 1), order + 1)
+        return self._dexpinv_right(u, v)
 
     def _dexp_right(self, u, v):
         return self._series(u, v, _dexp_coefficients(_MAX_TERMS), None)

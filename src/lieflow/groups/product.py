@@ -39,8 +39,9 @@ class DirectProduct(LieGroup):
         self.n = sum(G.n for G in factors)
         self.quadratic = all(G.quadratic for G in factors)
         self.exact_dexpinv = all(G.exact_dexpinv for G in factors)
-        self._dim_offsets = np.cumsum([0] + [G.dim for G in factors])
-        self._n_offsets = np.cumsum([0] + [G.n for G in factors])
+        # Python ints: slicing with them is cheaper than with NumPy integers
+        self._dim_offsets = [int(k) for k in np.cumsum([0] + [G.dim for G in factors])]
+        self._n_offsets = [int(k) for k in np.cumsum([0] + [G.n for G in factors])]
 
     # --- between the product and its factors -------------------------------------
     def split_vector(self, v):
@@ -51,6 +52,8 @@ class DirectProduct(LieGroup):
 
     def join_vector(self, parts):
         """Inverse of :meth:`split_vector`: concatenate ``(..., dim_i)`` vectors."""
+        if all(type(p) is np.ndarray and p.ndim == 1 for p in parts):
+            return np.concatenate(parts)  # one vector (every unbatched step): no broadcasting
         xp = namespace(*parts)
         parts = [asarray(p, xp) for p in parts]
         shape = np.broadcast_shapes(*(p.shape[:-1] for p in parts))
@@ -64,6 +67,12 @@ class DirectProduct(LieGroup):
 
     def join(self, blocks):
         """Inverse of :meth:`split`: the block-diagonal matrix ``diag(g_1, g_2, ...)``."""
+        if all(type(b) is np.ndarray and b.ndim == 2 for b in blocks):
+            out = np.zeros((self.n, self.n))  # one element: write the blocks in
+            o = self._n_offsets
+            for i, b in enumerate(blocks):
+                out[o[i]:o[i + 1], o[i]:o[i + 1]] = b
+            return out
         k = len(blocks)
         return block_matrix([[blocks[i] if i == j else None for j in range(k)] for i in range(k)])
 
@@ -116,11 +125,11 @@ class DirectProduct(LieGroup):
 
     # --- derivative of exp --------------------------------------------------------
     def _dexp_right(self, u, v):
-        return self.join_vector([G.dexp(x, y, "right") for G, x, y in zip(
+        return self.join_vector([G._dexp_right(x, y) for G, x, y in zip(
             self.factors, self.split_vector(u), self.split_vector(v))])
 
     def _dexpinv_right(self, u, v):
-        return self.join_vector([G.dexpinv(x, y, "right") for G, x, y in zip(
+        return self.join_vector([G._dexpinv_right(x, y) for G, x, y in zip(
             self.factors, self.split_vector(u), self.split_vector(v))])
 
 
@@ -132,6 +141,8 @@ def block_matrix(rows):
     (no in-place writes), in the namespace of the blocks.
     """
     given = [b for row in rows for b in row if b is not None]
+    if all(type(b) is np.ndarray and b.ndim == 2 for b in given):
+        return _one_block_matrix(rows)
     xp = namespace(*given)
     given = [asarray(b, xp) for b in given]
     batch = np.broadcast_shapes(*(b.shape[:-2] for b in given))
@@ -147,3 +158,22 @@ def block_matrix(rows):
     return xp.concatenate(
         [xp.concatenate([full(b, h, w) for b, w in zip(row, widths)], axis=-1)
          for row, h in zip(rows, heights)], axis=-2)
+
+
+def _one_block_matrix(rows):
+    """:func:`block_matrix` for unbatched NumPy blocks, written into one zero matrix
+    (a fraction of the cost of the broadcasting concatenation, which every unbatched
+    step pays)."""
+    heights = [next(b.shape[0] for b in row if b is not None) for row in rows]
+    widths = [next(row[j].shape[1] for row in rows if row[j] is not None)
+              for j in range(len(rows[0]))]
+    out = np.zeros((sum(heights), sum(widths)))
+    top = 0
+    for row, height in zip(rows, heights):
+        left = 0
+        for b, width in zip(row, widths):
+            if b is not None:
+                out[top:top + height, left:left + width] = b
+            left += width
+        top += height
+    return out

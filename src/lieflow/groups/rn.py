@@ -38,6 +38,10 @@ class Rn(LieGroup):
         self.name = f"R^{self.dim}"
 
     def hat(self, v):
+        if type(v) is np.ndarray and v.shape == (self.dim,):  # one vector: write it in
+            out = np.zeros((self.n, self.n))
+            out[: self.dim, self.dim] = v
+            return out
         xp = namespace(v)
         v = asarray(v, xp)
         batch = v.shape[:-1]
@@ -49,6 +53,10 @@ class Rn(LieGroup):
 
     def exp(self, v):
         # hat(x)^2 = 0: the exponential series stops after the linear term
+        if type(v) is np.ndarray and v.shape == (self.dim,):  # one vector: write it in
+            out = np.eye(self.n)
+            out[: self.dim, self.dim] = v
+            return out
         return self.hat(v) + _eye(self.n, v)
 
     def log(self, g):
@@ -81,6 +89,8 @@ class Rn(LieGroup):
         return 0.0 * (asarray(a, xp) + asarray(b, xp))
 
     def _dexp_right(self, u, v):
+        if type(v) is np.ndarray and type(u) is np.ndarray and v.shape == u.shape and v.dtype.char == "d":
+            return v  # the identity, with nothing to broadcast (arrays are never written to)
         return asarray(v, namespace(u, v)) + 0.0 * u
 
     def _dexpinv_right(self, u, v):

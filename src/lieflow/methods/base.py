@@ -133,7 +133,18 @@ class Method:
 
 
 def linear_combination(coefficients, vectors, indices):
-    """``sum_j coefficients[j] vectors[j]`` over the listed ``indices`` (skipping zeros)."""
+    """``sum_j coefficients[j] vectors[j]`` over ``indices``, the non-zero entries.
+
+    ``coefficients`` is a NumPy row; ``vectors`` NumPy or JAX arrays of one shape.
+    """
+    n = indices[-1] + 1
+    if len(indices) > 3 and all(type(v) is np.ndarray for v in vectors[:n]):
+        # NumPy: one matrix product (zeros included) instead of 2 m small array
+        # operations; a high-order tableau's late stages combine ten or more vectors
+        stacked = np.array(vectors[:n])
+        if stacked.ndim == 2:
+            return coefficients[:n] @ stacked
+        return (coefficients[:n] @ stacked.reshape(n, -1)).reshape(stacked.shape[1:])
     total = coefficients[indices[0]] * vectors[indices[0]]
     for j in indices[1:]:
         total = total + coefficients[j] * vectors[j]
