@@ -13,13 +13,19 @@ Measured (best of ``REPEATS`` wall times, taken round-robin; helpers shared with
   direct product, which is classical RK4 on the embedding, at fixed steps; and the
   embedded pairs ``rkmk87`` (DOP853's tableau as RKMK) and ``rkmk45`` with adaptive steps
   at ``rtol = atol`` (column ``h / tol``);
+* the same ``rkmk87`` runs on the compiled path (``backend="jax"``, solver
+  ``lieflow-jax``; the example's ``accel`` traces), when JAX is installed: the first
+  call compiles (its time is reported as ``compile_s``, once per formulation, as the
+  tolerances are run-time arguments), the timed calls reuse it;
 * SciPy ``solve_ivp`` DOP853 and RK45 on the embedded system (pose as 16 numbers, body
   velocity as 6; :func:`lieflow.second_order.solve_embedded`, what a user would otherwise
   write) at ``rtol = atol`` in ``TOLS``.
 
 Target: at error 1e-8, the wall time of lieflow's fastest intrinsic method is at most
 that of SciPy's fastest (ratio <= 1), each interpolated in log(time) vs log(error)
-between its two bracketing runs. ``rk4`` and SciPy leave SE(3) (column ``|RtR-I|``).
+between its two bracketing runs; stated for the NumPy path and, separately, for the
+compiled path (compilation excluded, reported beside it). ``rk4`` and SciPy leave SE(3)
+(column ``|RtR-I|``).
 
 Run ``python benchmarks/second_order.py``; the table is printed and everything is
 written to ``benchmarks/results/second_order.json``.
@@ -35,7 +41,7 @@ import numpy as np
 
 from example23 import machine, measure, median_us_per_step, time_to_error  # benchmarks/example23.py
 from lieflow.examples import multirotor as mr
-from lieflow.second_order import solve_embedded
+from lieflow.second_order import solve_embedded, solve_second_order
 
 T1 = 15.0  # hover, turn entry and 10 s of steady climbing turn
 #: (method, formulation) -> fixed steps; each list brackets error 1e-8
@@ -50,6 +56,8 @@ LIEFLOW_RUNS = {("rkmk4", "semidirect"): (0.04, 0.02, 0.01), ("rkmk4", "direct")
 LIEFLOW_ADAPTIVE = {("rkmk87", "semidirect"): (1e-6, 5e-7, 2e-7, 1e-7, 1e-8),
                     ("rkmk87", "direct"): (1e-6, 5e-7, 2e-7, 1e-7, 1e-8),
                     ("rkmk45", "direct"): (1e-8, 5e-9, 2e-9, 1e-9, 1e-10)}
+#: the compiled path: (method, formulation) -> rtol = atol (lieflow-jax rows)
+JAX_ADAPTIVE = {("rkmk87", "direct"): (1e-6, 5e-7, 2e-7, 1e-7, 1e-8)}
 SCIPY_METHODS = ("DOP853", "RK45")
 TOLS = (1e-6, 5e-7, 2e-7, 1e-7, 5e-8, 2e-8, 1e-8, 1e-9, 1e-10, 1e-11)
 REPEATS = 3
@@ -62,8 +70,9 @@ def row(solver, method, formulation, setting, sol, reference, seconds):
     """One result: errors at T1, distance from SE(3), cost."""
     if not sol.success:
         raise RuntimeError(f"{solver} {method} {setting}: {sol.message}")
-    angle, distance = mr.pose_error(reference.g[-1], sol.g[-1])
-    R = sol.g[-1, :3, :3]
+    g = np.asarray(sol.g)  # JAX arrays on the compiled path
+    angle, distance = mr.pose_error(reference.g[-1], g[-1])
+    R = g[-1, :3, :3]
     steps = len(sol.t) - 1
     return {"solver": solver, "method": method, "formulation": formulation, "setting": setting,
             "steps": steps, "nfev": int(sol.nfev), "error_attitude": float(angle),
@@ -77,6 +86,32 @@ def lieflow_job(method, formulation, h, reference, tol=None):
     options = {} if tol is None else {"rtol": tol, "atol": tol}
     return (lambda: mr.run(method, h, T1, formulation, **options),
             lambda sol, seconds: row("lieflow", method, formulation, h or tol, sol, reference, seconds))
+
+
+def jax_run(method, formulation, tol):
+    """One adaptive solve on the compiled path, its result ready (JAX dispatches lazily)."""
+    sol = solve_second_order(mr.accel, mr.Q0, mr.V0, (0.0, T1), group=mr.SE3, method=method,
+                             formulation=formulation, rtol=tol, atol=tol, backend="jax")
+    sol.g.block_until_ready()
+    return sol
+
+
+def jax_jobs(reference):
+    """The compiled-path jobs and ``{"method formulation": compile seconds}``; none without JAX."""
+    try:
+        import jax  # noqa: F401  (the extra lieflow[jax])
+    except ImportError:
+        print("JAX not installed: no compiled-path rows (pip install 'lieflow[jax]')")
+        return [], {}
+    jobs, compile_s = [], {}
+    for (method, formulation), tols in JAX_ADAPTIVE.items():
+        start = time.perf_counter()
+        jax_run(method, formulation, tols[0])  # compiles; the tolerances reuse it
+        compile_s[f"{method} {formulation}"] = time.perf_counter() - start
+        jobs += [(lambda m=method, f=formulation, tol=tol: jax_run(m, f, tol),
+                  lambda sol, seconds, m=method, f=formulation, tol=tol:
+                  row("lieflow-jax", m, f, tol, sol, reference, seconds)) for tol in tols]
+    return jobs, compile_s
 
 
 def scipy_job(method, tol, reference):
@@ -102,22 +137,28 @@ def verdict(rows, steady):
     times = {" ".join(key): time_to_error(rs, median_us_per_step(rs) if steady else None,
                                           target=TARGET_ERROR)
              for key, rs in groups(rows).items()}
-    intrinsic = {k: t for k, t in times.items() if k.startswith("lieflow") and " rk4 " not in k and t}
-    scipy = {k: t for k, t in times.items() if k.startswith("scipy") and t}
-    best_ours = min(intrinsic.items(), key=lambda kv: kv[1], default=(None, None))
-    best_theirs = min(scipy.items(), key=lambda kv: kv[1], default=(None, None))
-    ratio = best_ours[1] / best_theirs[1] if best_ours[1] and best_theirs[1] else None
-    return {"error": TARGET_ERROR, "time_to_error_s": times, "best_lieflow": best_ours,
-            "best_scipy": best_theirs, "ratio": ratio, "target": TARGET_RATIO}
+
+    def best(solver):
+        ok = {k: t for k, t in times.items() if k.split()[0] == solver and " rk4 " not in k and t}
+        return min(ok.items(), key=lambda kv: kv[1], default=(None, None))
+
+    best_theirs = best("scipy")
+    out = {"error": TARGET_ERROR, "time_to_error_s": times, "best_scipy": best_theirs,
+           "target": TARGET_RATIO}
+    for solver, label in (("lieflow", "numpy"), ("lieflow-jax", "jax")):
+        ours = best(solver)
+        out[f"best_lieflow_{label}"] = ours
+        out[f"ratio_{label}"] = ours[1] / best_theirs[1] if ours[1] and best_theirs[1] else None
+    return out
 
 
 def print_table(rows):
-    header = (f"{'solver':<8} {'method':<10} {'formulation':<11} {'h / tol':>8} {'steps':>6} {'nfev':>7} "
+    header = (f"{'solver':<11} {'method':<10} {'formulation':<11} {'h / tol':>8} {'steps':>6} {'nfev':>7} "
               f"{'attitude':>9} {'position':>9} {'|RtR-I|':>8} {'seconds':>8} {'us/step':>8}")
     print(header + "\n" + "-" * len(header))
     for rs in groups(rows).values():
         for r in rs:
-            print(f"{r['solver']:<8} {r['method']:<10} {r['formulation']:<11} {r['setting']:>8g} "
+            print(f"{r['solver']:<11} {r['method']:<10} {r['formulation']:<11} {r['setting']:>8g} "
                   f"{r['steps']:>6} {r['nfev']:>7} {r['error_attitude']:>9.2e} {r['error_position']:>9.2e} "
                   f"{r['so3_defect']:>8.1e} {r['seconds']:>8.3f} {r['us_per_step']:>8.0f}")
         print()
@@ -132,13 +173,18 @@ def print_verdict(results):
         cells = ["not bracketed" if x is None else f"{x:.3f} s" for x in (seconds, other)]
         print(f"  {key:<32} {cells[0]:>14} {cells[1]:>14}")
     for label, result in (("measured", measured), ("steps x median us/step", steady)):
-        (ours, t_ours), (theirs, t_theirs) = result["best_lieflow"], result["best_scipy"]
-        if result["ratio"] is None:
-            print(f"{label}: no ratio, a side has no pair of runs bracketing the target")
-            continue
-        met = "met" if result["ratio"] <= result["target"] else "NOT met"
-        print(f"{label}: best lieflow ({ours}) {t_ours:.3f} s / best SciPy ({theirs}) {t_theirs:.3f} s "
-              f"= {result['ratio']:.2f} (target <= {result['target']:g}: {met})")
+        theirs, t_theirs = result["best_scipy"]
+        for path in ("numpy", "jax"):
+            ours, t_ours = result[f"best_lieflow_{path}"]
+            ratio = result[f"ratio_{path}"]
+            if ratio is None:
+                print(f"{label}, {path} path: no ratio (no pair of runs brackets the target)")
+                continue
+            met = "met" if ratio <= result["target"] else "NOT met"
+            print(f"{label}, {path} path: best lieflow ({ours}) {t_ours:.4f} s / best SciPy ({theirs}) "
+                  f"{t_theirs:.4f} s = {ratio:.2f} (target <= {result['target']:g}: {met})")
+    for key, seconds in results["compile_s"].items():
+        print(f"compiled path: first call (compiles) {key}: {seconds:.1f} s")
 
 
 def main():
@@ -151,9 +197,11 @@ def main():
     jobs += [lieflow_job(m, f, None, reference, tol) for (m, f), tols in LIEFLOW_ADAPTIVE.items()
              for tol in tols]
     jobs += [scipy_job(m, tol, reference) for m in SCIPY_METHODS for tol in TOLS]
-    rows = measure(jobs, REPEATS)
+    compiled, compile_s = jax_jobs(reference)
+    rows = measure(jobs + compiled, REPEATS)
     print_table(rows)
-    result = {"measured": verdict(rows, steady=False), "steps_x_median_us": verdict(rows, steady=True)}
+    result = {"measured": verdict(rows, steady=False), "steps_x_median_us": verdict(rows, steady=True),
+              "compile_s": compile_s}
     print_verdict(result)
     total = time.perf_counter() - start
     print(f"\ntotal {total:.1f} s; results in {RESULTS}")

@@ -231,6 +231,66 @@ def test_compiled_function_is_reused():
     assert len(compiled._CACHE) == 1
 
 
+# --- second-order systems on TG -----------------------------------------------------
+
+
+@pytest.mark.parametrize("formulation", ["direct", "semidirect"])
+def test_second_order_agrees_with_numpy(formulation):
+    from lieflow.examples import multirotor as mr
+
+    def fly(backend, **options):
+        return lf.solve_second_order(mr.accel, mr.Q0, mr.V0, (4.0, 5.5), group=lf.SE3,
+                                     formulation=formulation, backend=backend, **options)
+
+    # fixed steps through the turn entry, where every term of accel is active
+    ref, sol = fly("numpy", h=0.1, method="rkmk4"), fly("jax", h=0.1, method="rkmk4")
+    assert sol.success and type(sol.g).__module__.startswith("jax")
+    # round-off (1e-16 per operation) grown over 15 steps of a feedback loop
+    np.testing.assert_allclose(np.asarray(sol.g), ref.g, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(sol.w), ref.w, rtol=0, atol=1e-12)
+    # adaptive steps: the same accepted steps and generator calls
+    ref, sol = (fly(b, method="rkmk45", rtol=1e-7, atol=1e-7) for b in ("numpy", "jax"))
+    assert (len(sol.t), sol.nfev, sol.n_rejected) == (len(ref.t), ref.nfev, ref.n_rejected)
+    # the controller turns round-off in the error estimate (a difference of close stage
+    # combinations) into step sizes that differ by ~1e-12 s; the poses move ~10 m/s
+    np.testing.assert_allclose(np.asarray(sol.t), ref.t, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(sol.g), ref.g, rtol=0, atol=1e-9)
+
+
+def test_second_order_jax_needs_a_traceable_accel():
+    def numpy_accel(t, g, w):
+        return np.asarray(-w)  # np.asarray of a tracer: not traceable
+
+    with pytest.raises(TypeError, match="not traceable by JAX"):
+        lf.solve_second_order(numpy_accel, np.eye(3), np.ones(3), (0.0, 1.0), h=0.1,
+                              group=lf.SO3, backend="jax")
+
+
+@pytest.mark.parametrize("G", [lf.SemidirectProduct(lf.SO3), lf.SemidirectProduct(lf.SE3, "right")],
+                         ids=lambda G: G.name)
+def test_series_to_round_off_under_jax(G):
+    # the semidirect product's exact dexp/dexpinv sum a series to round-off: traced as
+    # one loop, equal to the NumPy sum
+    rng = np.random.default_rng(3)
+    u, v = 0.5 * rng.normal(size=G.dim), rng.normal(size=G.dim)
+    for side in ("left", "right"):
+        for name in ("dexp", "dexpinv"):
+            kernel = getattr(G, name)
+            got = jax.jit(lambda a, b: kernel(a, b, side))(u, v)
+            np.testing.assert_allclose(np.asarray(got), kernel(u, v, side), rtol=0, atol=1e-13)
+
+
+def test_divergent_series_is_nan_under_jax():
+    from lieflow.groups.base import _MAX_TERMS, _bernoulli_coefficients
+
+    G = lf.SemidirectProduct(lf.SO3)
+    bernoulli = _bernoulli_coefficients(_MAX_TERMS)  # radius of convergence ||ad_u|| = 2 pi
+    u, v = np.array([8.0, 0, 0, 0, 0, 0]), np.arange(1.0, 7.0)
+    assert np.isnan(np.asarray(jax.jit(lambda a, b: G._series(a, b, bernoulli, None))(u, v))).all()
+    with pytest.raises(ValueError, match="did not converge"):  # NumPy says so
+        G._series(u, v, bernoulli, None)
+
+
 # --- gradients --------------------------------------------------------------------
 
 #: every family (RKMK of several orders, the commutator method, Crouch-Grossman,

@@ -280,6 +280,20 @@ def _trace_fevals(method, system_factory, y0):
     return system.nfev
 
 
+def _fevals_counter(generator, method, action, coords, kind, has_args, shape):
+    """``(y0, args) -> evaluations per step``, traced on the first call only (tracing a
+    step costs as much as a short compiled solve)."""
+    count = []
+
+    def per_step(y0, args):
+        if not count:
+            count.append(_trace_fevals(method, lambda: JaxSystem(
+                generator, action, coords, kind=kind, args=args if has_args else _NO_ARGS), y0))
+        return count[0]
+
+    return per_step
+
+
 def _unsupported(**options):
     bad = [name for name, value in options.items() if value]
     if bad:
@@ -323,8 +337,8 @@ def solve_jax(generator, y0, t_span, h=None, method="rkmk4", action=None, coordi
     if t0 == t1:
         return Solution(jnp.asarray([t0]), y0[None], 0, True, 0, "t0 == t1: nothing to do",
                         method.name)
-    per_step = _trace_fevals(method, lambda: JaxSystem(
-        generator, action, coords, kind=kind, args=args if has_args else _NO_ARGS), y0)
+    per_step = _cached(_fevals_counter, generator, method, action, coords, kind, has_args,
+                       y0.shape)(y0, args)
     if adaptive:
         return _solve_adaptive(generator, y0, t0, t1, method, action, coords, kind, args, rtol,
                                atol, first_step, max_step, max_steps, buffer, per_step)

@@ -30,11 +30,13 @@ method's order; they differ in their error constants, and the direct product wit
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, fields
 
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from ._backend import namespace
 from .actions import LeftAction, RightAction
 from .groups.base import LieGroup
 from .groups.product import DirectProduct
@@ -118,6 +120,7 @@ class TangentBundle:
             self.group = DirectProduct(G, self._velocities)
         # g' = g hat(w) <-> M' = M hat(xi): TG acting on itself from the right (module docstring)
         self.action = RightAction(self.group) if side == "left" else LeftAction(self.group)
+        self._traceable = {}
 
     def pack(self, g, w):
         """``(g, w)`` (``(..., n, n)``, ``(..., dim)``) -> element of :attr:`group`."""
@@ -170,6 +173,33 @@ class TangentBundle:
 
         return xi
 
+    def traceable_generator(self, accel):
+        """:meth:`generator` for the compiled path (``backend="jax"``), traceable by JAX.
+
+        No NumPy conversion and no checks on values: the compiled driver checks the
+        shape (static) and ends the solution at the first non-finite state. One function
+        per ``accel`` is kept, so that the compiled path's cache finds it again.
+        """
+        try:
+            return self._traceable[accel]
+        except (KeyError, TypeError):  # new, or an unhashable accel: build it
+            pass
+        dim = self.G.dim
+
+        def xi(t, y):
+            g, w = self.unpack(y)
+            a = namespace(y).asarray(accel(t, g, w))
+            if a.size != dim:
+                raise ValueError(f"accel returned shape {a.shape}; {self.G.name} needs velocities "
+                                 f"of shape ({dim},)")
+            return self.join(w, a.reshape(dim))
+
+        try:
+            self._traceable[accel] = xi
+        except TypeError:
+            pass
+        return xi
+
     def event(self, ev):
         """``ev(t, g, w)`` as an event on the packed state, keeping ``terminal``/``direction``."""
         if not callable(ev):
@@ -184,6 +214,20 @@ class TangentBundle:
 
     def __repr__(self):
         return f"TangentBundle({self.G.name}, side={self.side!r}, formulation={self.formulation!r})"
+
+
+@functools.lru_cache(maxsize=64)
+def _cached_bundle(G, side, formulation):
+    return TangentBundle(G, side, formulation)
+
+
+def tangent_bundle(G, side="left", formulation="semidirect") -> TangentBundle:
+    """The :class:`TangentBundle` of ``(G, side, formulation)``, one object per triple (so
+    the compiled path, whose cache is keyed on the group and generator, compiles once)."""
+    try:
+        return _cached_bundle(G, side, formulation)
+    except TypeError:  # an unhashable group or option: a fresh bundle (which checks them)
+        return TangentBundle(G, side, formulation)
 
 
 def _check_group_and_side(G, side):
@@ -213,7 +257,7 @@ def _initial_state(G, g0, w0, check, tol):
 
 def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4", side="left",
                        formulation="semidirect", coordinates="exp", check=True, tol=1e-10,
-                       **options) -> SecondOrderSolution:
+                       backend=None, **options) -> SecondOrderSolution:
     """Integrate ``g' = g hat(w)``, ``w' = accel(t, g, w)`` on ``TG``.
 
     Parameters
@@ -243,6 +287,10 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
         Coordinate map of ``TG`` (Cayley needs a quadratic ``G``).
     check : bool
         Verify that ``g0`` lies on ``group`` to ``tol``.
+    backend : {None, "numpy", "jax"}
+        ``"jax"`` runs the compiled path (:func:`lieflow.compiled.solve_jax`; ``accel``
+        must be traceable by JAX, e.g. written with ``jax.numpy``); None picks it when
+        ``g0`` or ``w0`` is a JAX array. ``sol.g`` and ``sol.w`` are then JAX arrays.
     **options
         Passed to :func:`lieflow.solve.solve` (names in :data:`SOLVE_OPTIONS`): ``rtol``,
         ``atol``, ``first_step``, ``max_step``, ``max_steps`` for adaptive steps, and
@@ -270,14 +318,17 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     if unknown:
         raise TypeError(f"solve_second_order got unexpected options {unknown}; it passes on "
                         f"{sorted(SOLVE_OPTIONS | {'dense_output', 'events'})} to lieflow.solve")
-    bundle = TangentBundle(group, side, formulation)
+    if backend is None and any(type(x).__module__.startswith("jax") for x in (g0, w0)):
+        backend = "jax"
+    bundle = tangent_bundle(group, side, formulation)
+    generator = bundle.traceable_generator(accel) if backend == "jax" else bundle.generator(accel)
     g0, w0 = _initial_state(group, g0, w0, check, tol)
     if events is not None:
         events = [bundle.event(ev) for ev in (events if isinstance(events, (list, tuple)) else [events])]
     # g0 was checked above; the packed state is on TG by construction
-    sol = solve(bundle.generator(accel), bundle.pack(g0, w0), t_span, h=h, method=method,
+    sol = solve(generator, bundle.pack(g0, w0), t_span, h=h, method=method,
                 action=bundle.action, coordinates=coordinates, check=False,
-                dense_output=dense_output, events=events, **options)
+                dense_output=dense_output, events=events, backend=backend, **options)
     out = SecondOrderSolution.from_solution(sol, *bundle.unpack(sol.y), formulation)
     if sol.sol is not None:  # dense output and event states as (g, w)
         out.sol = lambda t: bundle.unpack(sol.sol(t))

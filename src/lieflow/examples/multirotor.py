@@ -23,7 +23,8 @@ moment ``F2 = M`` of the propellers. ``T`` and ``M`` come from a simple controll
   coordinated turn, yaw at a constant rate and climb at 1 m/s.
 
 ``solve_second_order`` integrates it on ``SE(3) x| se(3)`` with ``accel = I^{-1}(ad_v^T I v +
-F)``. Run ``python -m lieflow.examples.multirotor [--t1 T] [--method M] [--h H] [--plot FILE]``.
+F)``. ``accel`` is also traceable by JAX (``backend="jax"``): its scalar functions take
+``math`` for a float time and ``jax.numpy`` for a traced one. Run ``python -m lieflow.examples.multirotor [--t1 T] [--method M] [--h H] [--plot FILE]``.
 """
 
 from __future__ import annotations
@@ -34,6 +35,7 @@ import time
 
 import numpy as np
 
+from .._backend import namespace
 from ..groups.se3 import SE3
 from ..groups.so3 import SO3, cross
 from ..second_order import solve_embedded, solve_second_order
@@ -64,27 +66,35 @@ Q0 = SE3.exp(np.array([0.0, 0.0, -ALTITUDE, 0.0, 0.0, 0.0]))  # level, 10 m up (
 V0 = np.zeros(6)
 
 
-def blend(t):
-    """``(s, S, s')``: ``s = (1 + tanh((t - T_TURN)/TAU))/2``, ``S = int_0^t s``, ``s' = ds/dt``.
+def _scalar_math(t):
+    """``(functions, arrays)`` for time ``t``: ``(math, numpy)`` for a float, which keeps the
+    scalar work of every ``accel`` call cheap, else ``jax.numpy`` twice (a traced time)."""
+    if isinstance(t, (int, float)):
+        return math, np
+    xp = namespace(t)
+    return xp, xp
 
-    ``t`` is a float; scalar ``math`` keeps this cheap, as it runs in every ``accel`` call.
-    """
+
+def blend(t):
+    """``(s, S, s')``: ``s = (1 + tanh((t - T_TURN)/TAU))/2``, ``S = int_0^t s``, ``s' = ds/dt``."""
+    m = _scalar_math(t)[0]
     x = (t - T_TURN) / TAU
-    th = math.tanh(x)
+    th = m.tanh(x)
     # int_0^t s = (t + TAU (log cosh x - log cosh x0)) / 2, with an overflow-free log cosh
-    return 0.5 * (1.0 + th), 0.5 * (t + TAU * (_log_cosh(x) - _log_cosh(-T_TURN / TAU))), \
+    return 0.5 * (1.0 + th), 0.5 * (t + TAU * (_log_cosh(m, x) - _log_cosh(math, -T_TURN / TAU))), \
         0.5 * (1.0 - th * th) / TAU
 
 
-def _log_cosh(x):
-    return abs(x) + math.log1p(math.exp(-2.0 * abs(x))) - math.log(2.0)
+def _log_cosh(m, x):
+    return abs(x) + m.log1p(m.exp(-2.0 * abs(x))) - math.log(2.0)
 
 
 def euler_rotation(roll, pitch, yaw):
-    """``R = Rz(yaw) Ry(pitch) Rx(roll)``, body to NED (aerospace ZYX angles), floats in."""
-    cr, sr, cp, sp, cy, sy = (math.cos(roll), math.sin(roll), math.cos(pitch), math.sin(pitch),
-                              math.cos(yaw), math.sin(yaw))
-    return np.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
+    """``R = Rz(yaw) Ry(pitch) Rx(roll)``, body to NED (aerospace ZYX angles); scalars in."""
+    m, xp = _scalar_math(roll)
+    cr, sr, cp, sp, cy, sy = (m.cos(roll), m.sin(roll), m.cos(pitch), m.sin(pitch),
+                              m.cos(yaw), m.sin(yaw))
+    return xp.array([[cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
                      [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
                      [-sp, cp * sr, cp * cr]])
 
@@ -103,11 +113,12 @@ def reference(t):
     ``omega_d`` is the body rate of ``R_d`` from the Euler-angle rates
     (``R_d^T R_d' = hat(omega_d)``).
     """
+    m, xp = _scalar_math(t)
     s, S, ds = blend(t)
     roll, pitch, yaw = ROLL * s, -PITCH * s, YAW_RATE * S
     droll, dpitch, dyaw = ROLL * ds, -PITCH * ds, YAW_RATE * s
-    sr, cr, sp, cp = math.sin(roll), math.cos(roll), math.sin(pitch), math.cos(pitch)
-    omega_d = np.array([droll - dyaw * sp, dpitch * cr + dyaw * sr * cp, -dpitch * sr + dyaw * cr * cp])
+    sr, cr, sp, cp = m.sin(roll), m.cos(roll), m.sin(pitch), m.cos(pitch)
+    omega_d = xp.array([droll - dyaw * sp, dpitch * cr + dyaw * sr * cp, -dpitch * sr + dyaw * cr * cp])
     return euler_rotation(roll, pitch, yaw), omega_d, ALTITUDE + CLIMB * S, CLIMB * s
 
 
@@ -130,7 +141,7 @@ def force(t, q, v):
     """``F = (m g R^T e_z - T e_z - c rho, M)`` in se(3)* (translation first), NED."""
     thrust, moment = controls(t, q, v)
     R = q[:3, :3]
-    return np.concatenate([MASS * GRAVITY * R[2] - thrust * E3 - DRAG * v[:3], moment])
+    return namespace(q, v).concatenate([MASS * GRAVITY * R[2] - thrust * E3 - DRAG * v[:3], moment])
 
 
 def accel(t, q, v):

@@ -201,6 +201,8 @@ class LieGroup:
         u, v = asarray(u, xp), asarray(v, xp)
         term = v + 0.0 * u  # broadcast once so the loop keeps a fixed shape
         total = coefficients[0] * term
+        if n_terms is None and xp is not np:
+            return self._traced_series(xp, u, term, total, coefficients)
         limit = len(coefficients) if n_terms is None else n_terms
         small = 0
         converged = n_terms is not None
@@ -222,6 +224,26 @@ class LieGroup:
                 f"the series in ad_u did not converge in {limit} terms; the Bernoulli series needs "
                 "||ad_u|| < 2 pi (for RKMK: a smaller step)")
         return total
+
+    def _traced_series(self, xp, u, term, total, coefficients):
+        """:meth:`_series` to round-off under JAX, which cannot stop on values: all the
+        terms in one ``lax.fori_loop`` (traced once), and NaN where the final power
+        ``ad_u^K v``, weighted by the last non-zero coefficient, is not below round-off (not
+        converged: the solve then fails at that step)."""
+        from jax import lax
+
+        c = xp.asarray(coefficients)
+
+        def add_term(k, carry):
+            term, total = carry
+            term = self.bracket(u, term)
+            return term, total + c[k] * term
+
+        term, total = lax.fori_loop(1, len(coefficients), add_term, (term, total))
+        last = float(coefficients[np.flatnonzero(coefficients)[-1]])
+        scale = xp.max(xp.abs(total), axis=-1, keepdims=True) + np.finfo(float).tiny
+        converged = xp.max(xp.abs(last * term), axis=-1, keepdims=True) <= 1e-17 * scale
+        return xp.where(converged, total, xp.nan)
 
     def __repr__(self):
         return self.name

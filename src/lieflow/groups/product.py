@@ -68,10 +68,14 @@ class DirectProduct(LieGroup):
     def join(self, blocks):
         """Inverse of :meth:`split`: the block-diagonal matrix ``diag(g_1, g_2, ...)``."""
         if all(type(b) is np.ndarray and b.ndim == 2 for b in blocks):
-            out = np.zeros((self.n, self.n))  # one element: write the blocks in
-            o = self._n_offsets
-            for i, b in enumerate(blocks):
-                out[o[i]:o[i + 1], o[i]:o[i + 1]] = b
+            # one matrix (an element, or the n_i or dim_i square blocks of Ad and ad):
+            # write the blocks into zeros
+            size = sum(b.shape[0] for b in blocks)
+            out = np.zeros((size, size))
+            at = 0
+            for b in blocks:
+                out[at:at + b.shape[0], at:at + b.shape[1]] = b
+                at += b.shape[0]
             return out
         k = len(blocks)
         return block_matrix([[blocks[i] if i == j else None for j in range(k)] for i in range(k)])
