@@ -23,7 +23,7 @@ COEFFICIENTS = [getattr(coef, name) for name in REFERENCE]
 NAMES = list(REFERENCE)
 
 # Measured maxima (NumPy 2.4 / glibc, x86-64; table in the module docstring) are 1.7e-16
-# (sinc) to 6.0e-16 (se3_d closed form just above its switch); 1e-15 leaves a margin for
+# (sinc) to 8.8e-16 (se3_d closed form just below its switch); 1e-15 leaves a margin for
 # another libm and fails if a switch moves to where a closed form has lost a digit
 # (e.g. se3_d with its switch at 2.0 measures 1.3e-15, t_minus_sin at 0.6: 1.5e-15).
 RTOL = 1e-15
@@ -68,7 +68,7 @@ def test_against_mpmath_on_both_sides_of_the_switch(name):
 @pytest.mark.parametrize("name", NAMES)
 def test_each_branch_is_accurate_across_the_switch(name):
     # The switch is not a knife edge: within 3% either side each branch alone is good
-    # to RTOL (measured <= 2.2e-16 for the series, <= 5.4e-16 for the closed forms).
+    # to RTOL (measured <= 2.2e-16 for the series, <= 8.8e-16 for the closed forms).
     c = getattr(coef, name)
     theta = exact_square_grid(np.linspace(0.97 * c.switch, 1.03 * c.switch, 101))
     ref = reference(name, theta)

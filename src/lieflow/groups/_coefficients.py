@@ -20,9 +20,9 @@ coefficient        switch  terms  series    closed    series +3%      closed -3%
 ``sinc``           0.1     5      5.5e-17   1.7e-16   5.8e-17         1.2e-16
 ``one_minus_cos``  0.1     5      5.5e-17   3.5e-16   5.5e-17         2.6e-16
 ``t_minus_sin``    1.0     8      1.8e-16   4.1e-16   2.2e-16         4.1e-16
-``half_cot``       1.8     15     1.4e-16   3.8e-16   1.9e-16         3.9e-16
+``half_cot``       1.8     15     1.4e-16   7.6e-16   1.9e-16         8.3e-16
 ``se3_c``          2.2     11     1.9e-16   4.6e-16   1.6e-16         5.2e-16
-``se3_d``          2.6     12     1.2e-16   6.0e-16   1.5e-16         5.4e-16
+``se3_d``          2.6     12     1.2e-16   8.4e-16   1.5e-16         8.8e-16
 =================  ======  =====  ========  ========  ==============  ==============
 
 ``tests/test_coefficients.py`` re-measures these. The closed forms of ``t_minus_sin`` and
@@ -30,7 +30,12 @@ coefficient        switch  terms  series    closed    series +3%      closed -3%
 those of ``se3_c`` and ``se3_d`` like ``eps / theta**4`` (at 1.0: 3.4e-15 and 3.1e-14;
 at 2.0, 5.6e-16 and 1.3e-15), hence switches between 1 and 2.6; ``sinc`` and
 ``one_minus_cos`` (as ``2 sin(t/2)**2 / t**2``) are accurate to a few ulp for every
-``theta > 0`` and switch only to avoid ``0/0``.
+``theta > 0`` and switch only to avoid ``0/0``. The closed forms are written on
+``sin(theta)`` and ``sin(theta/2)`` alone (``cot(t/2) = sin t / (2 sin(t/2)**2)``,
+``cos t = 1 - 2 sin(t/2)**2``), so that on the compiled path exp, dexp and dexpinv of one
+angle cost two transcendental functions (measured: Example 23 ensembles 23% faster under
+JAX); that costs ``half_cot`` and ``se3_d`` about two ulp against their ``tan`` and
+``cos`` forms (3.8e-16 and 6.0e-16 then).
 """
 
 from __future__ import annotations
@@ -46,6 +51,10 @@ import numpy as np
 from .._backend import namespace
 
 _SCALARS = (float, np.float64)
+#: Smallest angle fed to a closed form on the array path (at most every switch point);
+#: the closed forms are written on ``sin(t)`` and ``sin(t/2)`` only, so that exp, dexp and
+#: dexpinv of one angle need two transcendental functions between them.
+CLOSED_FLOOR = 0.1
 
 
 def _sin_taylor(k: int) -> Fraction:
@@ -139,9 +148,11 @@ class Coefficient:
             return np.float64(self._scalar(float(theta2)))
         xp = namespace(theta2)
         small = theta2 < self.switch2
-        # the closed form only ever sees theta >= switch, so it makes no 0/0 (nor a NaN
-        # gradient: maximum passes no gradient to the side it drops)
-        theta = xp.sqrt(xp.maximum(theta2, self.switch2))
+        # the closed form only ever sees theta >= CLOSED_FLOOR, so it makes no 0/0 (nor a
+        # NaN gradient: maximum passes no gradient to the side it drops). One floor for
+        # all coefficients: the coefficients of one angle then share theta, sin(theta) and
+        # sin(theta/2), which a compiler (XLA) computes once
+        theta = xp.sqrt(xp.maximum(theta2, CLOSED_FLOOR * CLOSED_FLOOR))
         return xp.where(small, self.taylor(theta2), self.closed(xp, theta))
 
     def _scalar(self, t2):
@@ -176,9 +187,11 @@ t_minus_sin = Coefficient(
     lambda k: -_sin_taylor(k), 3, switch=1.0, terms=8)
 
 #: ``g(t) = (1 - (t/2) cot(t/2)) / t**2`` -> 1/12, the ``ad_u**2`` coefficient of
-#: SO(3) ``dexpinv``; poles at ``t = 2 pi k``, ``k != 0``.
+#: SO(3) ``dexpinv``; poles at ``t = 2 pi k``, ``k != 0``. Evaluated through
+#: ``cot(t/2) = sin t / (2 sin(t/2)**2)``.
 half_cot = Coefficient(
-    "(1-(t/2)cot(t/2))/t^2", lambda xp, t: (1.0 - 0.5 * t / xp.tan(0.5 * t)) / (t * t),
+    "(1-(t/2)cot(t/2))/t^2",
+    lambda xp, t: (1.0 - t * xp.sin(t) / (4.0 * xp.sin(0.5 * t) ** 2)) / (t * t),
     _half_cot_taylor, 2, switch=1.8, terms=15)
 
 #: Seed note's SE(3) ``c_t = -sin t / t**3 + 2 (1 - cos t) / t**4`` -> 1/12.
@@ -187,10 +200,11 @@ se3_c = Coefficient(
     lambda xp, t: (4.0 * xp.sin(0.5 * t) ** 2 - t * xp.sin(t)) / (t * t) ** 2,
     lambda k: -2 * _cos_taylor(k) - _sin_taylor(k - 1), 4, switch=2.2, terms=11)
 
-#: Seed note's SE(3) ``d_t = -2 / t**4 + 3 sin t / t**5 - cos t / t**4`` -> -1/60.
+#: Seed note's SE(3) ``d_t = -2 / t**4 + 3 sin t / t**5 - cos t / t**4`` -> -1/60, with
+#: ``2 + cos t = 3 - 2 sin(t/2)**2``.
 se3_d = Coefficient(
     "(3 sin t-t(2+cos t))/t^5",
-    lambda xp, t: (3.0 * xp.sin(t) - t * (2.0 + xp.cos(t))) / (t * (t * t) ** 2),
+    lambda xp, t: (3.0 * xp.sin(t) - t * (3.0 - 2.0 * xp.sin(0.5 * t) ** 2)) / (t * (t * t) ** 2),
     lambda k: 3 * _sin_taylor(k) - _cos_taylor(k - 1), 5, switch=2.6, terms=12)
 
 ALL = (sinc, one_minus_cos, t_minus_sin, half_cot, se3_c, se3_d)
