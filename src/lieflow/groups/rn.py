@@ -89,7 +89,8 @@ class Rn(LieGroup):
         return 0.0 * (asarray(a, xp) + asarray(b, xp))
 
     def _dexp_right(self, u, v):
-        if type(v) is np.ndarray and type(u) is np.ndarray and v.shape == u.shape and v.dtype.char == "d":
+        if (type(v) is np.ndarray and type(u) is np.ndarray and v.shape == u.shape
+                and v.dtype.char == "d"):
             return v  # the identity, with nothing to broadcast (arrays are never written to)
         return asarray(v, namespace(u, v)) + 0.0 * u
 
