@@ -51,14 +51,13 @@ import time
 from pathlib import Path
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 HERE = Path(__file__).resolve().parent
 if str(HERE) not in sys.path:  # the helpers of benchmarks/example23.py
     sys.path.insert(0, str(HERE))
 
 from example23 import (LielabField, checked, guarded_lielab_jobs, machine, measure,  # noqa: E402
-                       time_to_error)
+                       scipy_run, time_to_error)
 
 import lieflow as lf  # noqa: E402
 from lieflow.examples import example23 as ex  # noqa: E402
@@ -125,7 +124,7 @@ def ex23_lieflow_job(method, tol):
 
 def ex23_scipy_job(method, tol):
     def run():
-        return solve_ivp(ex.vector_field, (0.0, ex.T1), ex.Y0.ravel(), method=method, rtol=tol, atol=tol)
+        return scipy_run(method, tol)
 
     def finish(sol, seconds):
         checked(sol, f"scipy {method} tol={tol}")

@@ -92,9 +92,14 @@ def lieflow_job(method, h):
     return run, finish
 
 
+def scipy_run(method, tol):
+    """SciPy ``solve_ivp`` on Example 23's 9-dimensional embedding at ``rtol = atol = tol``."""
+    return solve_ivp(ex.vector_field, (0.0, ex.T1), ex.Y0.ravel(), method=method, rtol=tol, atol=tol)
+
+
 def scipy_job(method, tol):
     def run():
-        return solve_ivp(ex.vector_field, (0.0, ex.T1), ex.Y0.ravel(), method=method, rtol=tol, atol=tol)
+        return scipy_run(method, tol)
 
     def finish(sol, seconds):
         checked(sol, f"scipy {method} tol={tol}")

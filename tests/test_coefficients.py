@@ -66,6 +66,28 @@ def test_against_mpmath_on_both_sides_of_the_switch(name):
 
 
 @pytest.mark.parametrize("name", NAMES)
+def test_scalar_path_against_mpmath(name):
+    # one float at a time (the unbatched kernels): the series sums only the terms an
+    # angle needs, and the last value is kept; run forward, then backward with each
+    # angle asked twice, so a stale kept value or a short sum shows
+    c = getattr(coef, name)
+    theta = both_sides(c, n=200)
+    ref = reference(name, theta)
+    forward = [c(float(t * t)) for t in theta]
+    twice = [c(float(t * t)) for t in theta[::-1] for _ in range(2)]
+    assert all(type(v) is float for v in forward)
+    assert twice[::2] == twice[1::2] and twice[::2][::-1] == forward
+    assert max_relative_error(forward, ref) <= RTOL
+
+
+def test_switch_below_the_closed_form_floor_is_refused():
+    # the array path evaluates closed forms at max(theta, CLOSED_FLOOR)
+    with pytest.raises(ValueError, match="CLOSED_FLOOR"):
+        coef.Coefficient("sinc", coef.sinc.closed, coef._sin_taylor, 1,
+                         switch=0.5 * coef.CLOSED_FLOOR, terms=5)
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_each_branch_is_accurate_across_the_switch(name):
     # The switch is not a knife edge: within 3% either side each branch alone is good
     # to RTOL (measured <= 2.2e-16 for the series, <= 8.8e-16 for the closed forms).
@@ -95,7 +117,10 @@ def test_batched_shapes(name):
     theta2 = np.random.default_rng(0).uniform(0, 9, size=(4, 5))
     value = c(theta2)
     assert value.shape == (4, 5)
-    assert np.array_equal(value, np.array([[c(x) for x in row] for row in theta2]))
+    # the scalar path stops the series where its terms fall below 2**-57 c_0, the array
+    # path sums them all: they round differently, by a few ulp at most
+    np.testing.assert_allclose(value, np.array([[c(x) for x in row] for row in theta2]),
+                               rtol=4e-16, atol=0)
 
 
 def test_exact_series_coefficients():

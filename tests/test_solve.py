@@ -163,3 +163,17 @@ def test_methods_table_lists_every_method():
     assert {"lie_euler", "rkmk4", "rkmk4_opt", "rkmk6", "cg3", "cf4", "rk4"} <= set(rows)
     assert rows["rkmk4_opt"]["commutators"] == 2 and rows["cf4"]["exponentials"] == 5
     assert rows["cg3"]["exponentials"] == 6 and rows["rkmk6"]["order"] == 6
+
+
+@pytest.mark.parametrize("shape", [(6,), (4, 6)], ids=["one vector", "a batch"])
+def test_linear_combination_matrix_product_equals_the_sum(shape):
+    # NumPy stage vectors (more than three) are combined by one matrix product
+    from lieflow.methods.base import linear_combination, nonzero
+
+    rng = np.random.default_rng(5)
+    row = np.array([0.3, 0.0, -1.2, 0.7, 0.0, 2.5, 0.1])
+    vectors = [rng.normal(size=shape) for _ in row]
+    expected = sum(c * v for c, v in zip(row, vectors))
+    got = linear_combination(row, vectors, nonzero(row))
+    assert got.shape == shape
+    np.testing.assert_allclose(got, expected, rtol=0, atol=1e-14)  # round-off of 5 terms

@@ -120,7 +120,6 @@ class TangentBundle:
             self.group = DirectProduct(G, self._velocities)
         # g' = g hat(w) <-> M' = M hat(xi): TG acting on itself from the right (module docstring)
         self.action = RightAction(self.group) if side == "left" else LeftAction(self.group)
-        self._traceable = {}
 
     def pack(self, g, w):
         """``(g, w)`` (``(..., n, n)``, ``(..., dim)``) -> element of :attr:`group`."""
@@ -177,28 +176,11 @@ class TangentBundle:
         """:meth:`generator` for the compiled path (``backend="jax"``), traceable by JAX.
 
         No NumPy conversion and no checks on values: the compiled driver checks the
-        shape (static) and ends the solution at the first non-finite state. One function
-        per ``accel`` is kept, so that the compiled path's cache finds it again.
+        shape (static) and ends the solution at the first non-finite state. The result
+        is a value, equal (and hashing equal) for the same bundle and ``accel``, so the
+        compiled path's cache finds the function it compiled before.
         """
-        try:
-            return self._traceable[accel]
-        except (KeyError, TypeError):  # new, or an unhashable accel: build it
-            pass
-        dim = self.G.dim
-
-        def xi(t, y):
-            g, w = self.unpack(y)
-            a = namespace(y).asarray(accel(t, g, w))
-            if a.size != dim:
-                raise ValueError(f"accel returned shape {a.shape}; {self.G.name} needs velocities "
-                                 f"of shape ({dim},)")
-            return self.join(w, a.reshape(dim))
-
-        try:
-            self._traceable[accel] = xi
-        except TypeError:
-            pass
-        return xi
+        return _TraceableGenerator(self, accel)
 
     def event(self, ev):
         """``ev(t, g, w)`` as an event on the packed state, keeping ``terminal``/``direction``."""
@@ -214,6 +196,23 @@ class TangentBundle:
 
     def __repr__(self):
         return f"TangentBundle({self.G.name}, side={self.side!r}, formulation={self.formulation!r})"
+
+
+@dataclass(frozen=True)
+class _TraceableGenerator:
+    """``(t, y) -> (w, accel(t, g, w))`` on ``bundle``, with no NumPy calls (JAX traces it)."""
+
+    bundle: TangentBundle
+    accel: object
+
+    def __call__(self, t, y):
+        G = self.bundle.G
+        g, w = self.bundle.unpack(y)
+        a = namespace(y).asarray(self.accel(t, g, w))
+        if a.size != G.dim:
+            raise ValueError(f"accel returned shape {a.shape}; {G.name} needs velocities of "
+                             f"shape ({G.dim},)")
+        return self.bundle.join(w, a.reshape(G.dim))
 
 
 @functools.lru_cache(maxsize=64)

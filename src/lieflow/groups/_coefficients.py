@@ -107,6 +107,8 @@ class Coefficient:
     """
 
     def __init__(self, name, closed, numerator, power, switch, terms):
+        if switch < CLOSED_FLOOR:  # the array path feeds closed forms max(theta, floor)
+            raise ValueError(f"{name}: switch {switch} is below CLOSED_FLOOR = {CLOSED_FLOOR}")
         self.name = name
         self.switch = switch
         self.switch2 = switch * switch
