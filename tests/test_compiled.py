@@ -280,6 +280,27 @@ def test_series_to_round_off_under_jax(G):
             np.testing.assert_allclose(np.asarray(got), kernel(u, v, side), rtol=0, atol=1e-13)
 
 
+@pytest.mark.parametrize("n, shape", [(9, (3, 3)), (12, None), (16, (4, 4)), (20, (4, 5)),
+                                      (70, None)])
+@pytest.mark.parametrize("batch", [(), (2,)])
+def test_assemble_of_many_parts_under_jax(n, shape, batch):
+    # more than eight parts are stacked in padded rows under JAX (for XLA's fusion);
+    # the result must be the plain stack, entry for entry, with constants broadcast
+    from lieflow._backend import assemble, components
+
+    x = np.arange(1.0, 1.0 + n * int(np.prod(batch))).reshape(batch + (n,))
+
+    def parts(x, xp):
+        p = [2.0 * c for c in components(x, xp)]
+        return p[:1] + [0.0] + p[2:]  # a constant entry
+
+    expected = np.stack(np.broadcast_arrays(*parts(x, np)), axis=-1)
+    expected = expected if shape is None else expected.reshape(batch + shape)
+    got = jax.jit(lambda x: assemble(parts(x, jax.numpy), jax.numpy, shape))(x)
+    assert got.shape == expected.shape
+    np.testing.assert_array_equal(np.asarray(got), expected)  # a copy: exact
+
+
 def test_divergent_series_is_nan_under_jax():
     from lieflow.groups.base import _MAX_TERMS, _bernoulli_coefficients
 

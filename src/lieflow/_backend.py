@@ -77,5 +77,29 @@ def assemble(parts, xp, shape=None):
     """
     if xp is FLOATS:
         return np.array(parts) if shape is None else np.array(parts).reshape(shape)
-    out = xp.stack(xp.broadcast_arrays(*parts), axis=-1)
+    parts = xp.broadcast_arrays(*parts)
+    if xp is not np and len(parts) > _FUSED_CONCATENATE:
+        out = _stack_in_rows(parts, xp, shape[-1] if shape is not None else None)
+    else:
+        out = xp.stack(parts, axis=-1)
     return out if shape is None else out.reshape(out.shape[:-1] + shape)
+
+
+#: The most operands XLA's CPU compiler fuses into one concatenation (JAX 0.10, measured:
+#: a stack of eight computed scalars is one kernel, of nine it is nine kernels and a copy).
+_FUSED_CONCATENATE = 8
+
+
+def _stack_in_rows(parts, xp, width=None):
+    """``xp.stack(parts, axis=-1)`` for JAX, built as a stack of rows of at most eight
+    (``width``, e.g. a matrix's row length; the last row padded), which XLA fuses with the
+    entries' arithmetic into one kernel. Stacked flat, the nine entries of SO(3)'s
+    exponential were ten kernels per call, and rkmk4 on SO(3) took 2.7 us per step
+    instead of 1.5 (Example 23, one trajectory, 2-core x86-64)."""
+    n = len(parts)
+    if width is None or width > _FUSED_CONCATENATE:
+        width = _FUSED_CONCATENATE
+    padded = list(parts) + [xp.zeros_like(parts[0])] * (-n % width)
+    rows = xp.stack([xp.stack(padded[i:i + width], axis=-1)
+                     for i in range(0, len(padded), width)], axis=-2)
+    return rows.reshape(rows.shape[:-2] + (-1,))[..., :n]
