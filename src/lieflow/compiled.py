@@ -11,8 +11,9 @@ only supplies what the NumPy driver does in Python:
   the fixed steps), usable inside the user's own ``jit``, ``vmap`` and ``grad``;
 * :func:`solve_jax`, what ``lf.solve(..., backend="jax")`` runs: the fixed-step loop
   compiled as one ``lax.scan`` that collects the states, and adaptive steps as a
-  ``lax.while_loop`` over a bounded buffer (refilled until ``t1``), with the controller,
-  initial step and error norms of :mod:`lieflow.solve` written traceably.
+  ``lax.while_loop`` over a bounded buffer (refilled until ``t1``), with the controller and
+  initial step of :mod:`lieflow.solve` written traceably (the methods' error norms trace
+  as they are).
 
 Precision. The first call into the JAX path (``lf.integrate``, ``backend="jax"``)
 imports JAX and turns on ``jax_enable_x64``, unless the environment variable
@@ -45,7 +46,6 @@ import numpy as np
 from .actions import as_action
 from .coordinates import get_coordinates
 from .methods import System, get_method
-from .methods.embedded import EmbeddedCommutatorFree, EmbeddedDOP853, EmbeddedRKMK
 from .solve import (MAX_FACTOR, MIN_FACTOR, PI_ALPHA, PI_BETA, SAFETY, Solution, _check_positive,
                     _check_span, _check_step, step_times)
 
@@ -371,27 +371,6 @@ def _finish(method, t, ys, nfev, n_steps, n_rejected, failure):
 # --- adaptive steps --------------------------------------------------------------
 
 
-def _scaled_error(system, e, y, y_new, rtol, atol):
-    """:func:`lieflow.methods.embedded.scaled_error`, written with jax.numpy."""
-    jnp = _jax().numpy
-    delta = system.velocity(e, y_new)
-    return delta / (atol + rtol * jnp.maximum(jnp.abs(y), jnp.abs(y_new)))
-
-
-def _error_norm(method, system, y, y_new, e, rtol, atol):
-    """The shipped embedded methods' ``error_norm``, traceable."""
-    jnp = _jax().numpy
-    if isinstance(method, EmbeddedDOP853):
-        s5 = _scaled_error(system, e[0], y, y_new, rtol, atol)
-        s3 = _scaled_error(system, e[1], y, y_new, rtol, atol)
-        n5, n3 = jnp.sum(s5**2), jnp.sum(s3**2)
-        zero = (n5 == 0.0) & (n3 == 0.0)
-        return jnp.where(zero, 0.0, n5 / jnp.sqrt(jnp.where(zero, 1.0, (n5 + 0.01 * n3) * s5.size)))
-    if isinstance(method, (EmbeddedRKMK, EmbeddedCommutatorFree)):
-        return jnp.sqrt(jnp.mean(jnp.square(_scaled_error(system, e, y, y_new, rtol, atol))))
-    return method.error_norm(system, y, y_new, e, rtol, atol)  # a user's method: must trace
-
-
 def _initial_step(system, method, t0, y0, f0, t1, rtol, atol, max_step):
     """:func:`lieflow.solve._initial_step` (Hairer's heuristic), traceable."""
     jnp = _jax().numpy
@@ -453,7 +432,7 @@ def _compiled_adaptive(generator, method, action, coords, kind, has_args, buffer
             y_new, e, stats = method.step(system, t, y, hs, f0)
             f_new = stats["f_new"]
             finite = jnp.isfinite(y_new).all() & jnp.isfinite(f_new).all()
-            err = _error_norm(method, system, y, y_new, e, rtol, atol)
+            err = method.error_norm(system, y, y_new, e, rtol, atol)
             err = jnp.where(finite, err, jnp.inf)
             status = jnp.where(attempts > max_steps, _MAX_STEPS,
                                jnp.where(h < spacing, _UNDERFLOW,

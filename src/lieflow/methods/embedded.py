@@ -20,6 +20,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.integrate import DOP853, RK23, RK45
 
+from .._backend import namespace
 from .base import Method, linear_combination, nonzero
 from .frozen import CommutatorFree
 from .rkmk import RKMK
@@ -43,14 +44,17 @@ def scaled_error(system, e, y, y_new, rtol, atol):
 
     ``velocity(e, y)`` is the displacement of the point that the algebra error ``e``
     causes to first order (``hat(e) y`` for a left action), so ``rtol``/``atol`` keep
-    SciPy's meaning for the entries of the state (matrix or vector).
+    SciPy's meaning for the entries of the state (matrix or vector). NumPy or JAX.
     """
+    xp = namespace(y, y_new)
     delta = system.velocity(e, y_new)
-    return delta / (atol + rtol * np.maximum(np.abs(y), np.abs(y_new)))
+    return delta / (atol + rtol * xp.maximum(xp.abs(y), xp.abs(y_new)))
 
 
-def _rms(x) -> float:
-    return float(np.sqrt(np.mean(np.square(x))))
+def _rms(x):
+    """Root mean square (a NumPy float, or a traced JAX scalar)."""
+    xp = namespace(x)
+    return xp.sqrt(xp.mean(xp.square(x)))
 
 
 class EmbeddedRKMK(RKMK):
@@ -138,10 +142,10 @@ class EmbeddedDOP853(EmbeddedRKMK):
     def error_norm(self, system, y, y_new, e, rtol, atol):
         s5 = scaled_error(system, e[0], y, y_new, rtol, atol)
         s3 = scaled_error(system, e[1], y, y_new, rtol, atol)
-        n5, n3 = float(np.sum(s5**2)), float(np.sum(s3**2))
-        if n5 == 0.0 and n3 == 0.0:
-            return 0.0
-        return n5 / np.sqrt((n5 + 0.01 * n3) * s5.size)
+        xp = namespace(s5)
+        n5, n3 = xp.sum(s5**2), xp.sum(s3**2)
+        zero = (n5 == 0.0) & (n3 == 0.0)  # a select, not an if, so that JAX can trace it
+        return xp.where(zero, 0.0, n5 / xp.sqrt(xp.where(zero, 1.0, (n5 + 0.01 * n3) * s5.size)))[()]
 
     def interpolant(self, system, t, y, h, stats):
         coefficients = []  # the three extra stages are evaluated on the first call only
