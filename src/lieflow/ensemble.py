@@ -62,7 +62,7 @@ class EnsembleSolution:
 def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
                    args=None, backend="numpy", n_steps=None, save="all", args_axis=0,
                    check=True, tol=1e-10, unroll=1, devices=None,
-                   block=256) -> EnsembleSolution:
+                   block=64) -> EnsembleSolution:
     """Integrate ``N`` trajectories with fixed steps; the leading axis of ``y0s`` is ``N``.
 
     Parameters
@@ -107,9 +107,10 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         ``XLA_FLAGS=--xla_force_host_platform_device_count=k`` (2 on a 2-core machine
         halves the time). Pass ``jax.devices()[:1]`` to keep everything on one device.
     block : int
-        JAX with ``save="final"``: trajectories are integrated in blocks of about this
-        many (all steps of one block, then the next), which keeps a block's arrays in
-        cache; 64-256 is 20-25% faster than one batch of 10^4 on a CPU. On a GPU pass a
+        JAX with ``save="final"``: each device integrates its trajectories in blocks of
+        this many (all steps of one block, then the next), which keeps a block's arrays
+        in cache. On a 2-core x86-64 CPU (Example 23, rkmk4) 64 per device was fastest,
+        5-15% ahead of 128-512 and 20-25% ahead of one batch of 10^4. On a GPU pass a
         large value (e.g. ``block=N``) to keep the whole batch in flight.
 
     Returns
@@ -231,8 +232,8 @@ def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_ax
     k = len(devices) if n >= len(devices) else 1
     if collect:  # states are stored per step: the trajectories stay one batch
         size = -(-n // k) * k
-    else:  # blocks of about `block` trajectories, each kept in cache over all the steps
-        per_device = min(max(int(block) // k, 1), -(-n // k))
+    else:  # blocks of `block` trajectories per device, each kept in cache over all the steps
+        per_device = min(max(int(block), 1), -(-n // k))
         size = per_device * k
     n_pad = -(-n // size) * size
     y0_run, batched = _pad([y0], n_pad)[0], _pad(batched, n_pad)
