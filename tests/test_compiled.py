@@ -103,6 +103,69 @@ def test_adaptive_options_and_backward_integration():
     assert len(sol.t) == sol.n_steps + 1 <= 51
 
 
+def _event(fn, terminal=False, direction=0):
+    fn.terminal, fn.direction = terminal, direction
+    return fn
+
+
+@pytest.mark.parametrize("method", ADAPTIVE)
+@pytest.mark.parametrize("fixed", [False, True], ids=["adaptive", "fixed"])
+def test_dense_output_t_eval_and_events_agree_with_numpy(method, fixed):
+    # the compiled steps go through the NumPy driver's recorder: the same interpolants,
+    # samples and event times as the NumPy path, to the steps' round-off
+    gen_np, gen_jax, y0, action, t1 = CASES["example23"]
+    kw = dict(method=method, action=action, rtol=1e-8, atol=1e-8, h=t1 / 17 if fixed else None)
+    t_eval = np.linspace(0.0, t1, 7)
+    crossing = _event(lambda t, y: y[0, 0] - 0.6)  # y00 crosses 0.6 both ways in [0, 2]
+    ref = lf.solve(gen_np, y0, (0.0, t1), t_eval=t_eval, dense_output=True, events=crossing, **kw)
+    sol = compiled.solve_jax(gen_jax, y0, (0.0, t1), t_eval=t_eval, dense_output=True,
+                             events=crossing, buffer=8, **kw)
+    assert sol.success and ref.success, (sol.message, ref.message)
+    assert (sol.n_steps, sol.n_rejected, sol.nfev) == (ref.n_steps, ref.n_rejected, ref.nfev)
+    np.testing.assert_array_equal(np.asarray(sol.t), t_eval)
+    np.testing.assert_allclose(np.asarray(sol.y), ref.y, rtol=0, atol=1e-11)  # controller round-off
+    probe = np.linspace(0.0, t1, 41)
+    np.testing.assert_allclose(sol.sol(probe), ref.sol(probe), rtol=0, atol=1e-11)
+    assert len(ref.t_events[0]) >= 1
+    np.testing.assert_allclose(sol.t_events[0], ref.t_events[0], rtol=0, atol=1e-11)
+    np.testing.assert_allclose(sol.y_events[0], ref.y_events[0], rtol=0, atol=1e-11)
+
+
+def test_terminal_event_and_failure_with_dense_output():
+    gen_np, gen_jax, y0, action, t1 = CASES["example23"]
+    kw = dict(method="rkmk45", action=action, rtol=1e-8, atol=1e-8)
+    stop = _event(lambda t, y: y[0, 0] - 0.6, terminal=True)
+    ref = lf.solve(gen_np, y0, (0.0, t1), events=stop, **kw)
+    sol = compiled.solve_jax(gen_jax, y0, (0.0, t1), events=stop, **kw)
+    assert sol.status == ref.status == 1 and sol.message == ref.message
+    assert len(sol.t) == len(ref.t) and sol.n_steps == ref.n_steps
+    np.testing.assert_allclose(float(sol.t[-1]), ref.t_events[0][0], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(sol.y[-1]), ref.y[-1], rtol=0, atol=1e-11)
+
+    def gen_nan(t, y):
+        return jnp.where(t >= 0.55, jnp.nan, 1.0) * jnp.array([0.0, 0.0, 1.0])
+
+    sol = compiled.solve_jax(gen_nan, np.eye(3), (0, 1), h=0.1, method="rkmk45", action=action,
+                             t_eval=[0.25, 0.45, 0.75])
+    assert not sol.success and sol.status == -1 and "t = 0.5" in sol.message
+    np.testing.assert_array_equal(np.asarray(sol.t), [0.25, 0.45])  # the points before it
+    np.testing.assert_allclose(np.asarray(sol.y[-1]), lf.SO3.exp(np.array([0, 0, 0.45])),
+                               rtol=0, atol=1e-15)
+
+
+def test_second_order_t_eval_on_jax():
+    from lieflow.examples import multirotor as mr
+
+    kw = dict(group=lf.SE3, method="rkmk45", rtol=1e-7, atol=1e-7, t_eval=[4.0, 4.6, 5.5])
+    ref = lf.solve_second_order(mr.accel, mr.Q0, mr.V0, (4.0, 5.5), **kw)
+    sol = lf.solve_second_order(mr.accel, mr.Q0, mr.V0, (4.0, 5.5), backend="jax", **kw)
+    assert sol.success and ref.success and sol.nfev == ref.nfev
+    np.testing.assert_array_equal(np.asarray(sol.t), kw["t_eval"])
+    # as in test_second_order_agrees_with_numpy: step-size round-off, poses at ~10 m/s
+    np.testing.assert_allclose(np.asarray(sol.g), ref.g, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(sol.w), ref.w, rtol=0, atol=1e-9)
+
+
 def test_agreement_over_many_steps():
     # 10^4 steps of Example 23: round-off differences stay far below 1e-12
     ref = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), h=1e-3, method="rkmk4_opt",
@@ -144,9 +207,11 @@ def test_bad_input():
         compiled.solve_jax(ex23_jax, 1.05 * np.eye(3), (0, 1), h=0.1, action=action)
     with pytest.raises(ValueError, match="error estimate"):
         compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), action=action)
-    with pytest.raises(ValueError, match="dense output"):
+    with pytest.raises(ValueError, match="continuous extension"):
+        compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), h=0.1, action=action, t_eval=[0.5])
+    with pytest.raises(ValueError, match="t_eval must lie within"):
         compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), method="rkmk45", action=action,
-                           dense_output=True)
+                           t_eval=[2.0])
     with pytest.raises(ValueError, match="step h"):
         compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), h=-0.1, action=action)
 

@@ -46,8 +46,9 @@ import numpy as np
 from .actions import as_action
 from .coordinates import get_coordinates
 from .methods import System, get_method
-from .solve import (MAX_FACTOR, MIN_FACTOR, PI_ALPHA, PI_BETA, SAFETY, Solution, _check_positive,
-                    _check_span, _check_step, step_times)
+from .solve import (MAX_FACTOR, MIN_FACTOR, PI_ALPHA, PI_BETA, SAFETY, Solution, StepFailure,
+                    _check_positive, _check_span, _check_step, needs_dense, record_steps, recorder,
+                    step_times)
 
 _NO_ARGS = object()
 _jax_module = None
@@ -146,12 +147,16 @@ def _fsal(method) -> bool:
     return bool(getattr(method, "adaptive", False))
 
 
-def _step_function(method):
-    """``step(system, t, y, h, f0) -> (y_new, f_new)``; ``f0``/``f_new`` are None unless FSAL."""
+def _step_function(method, keep_stats=False):
+    """``step(system, t, y, h, f0) -> (y_new, f_new)``; ``f0``/``f_new`` are None unless FSAL.
+
+    With ``keep_stats`` (embedded methods) it returns ``(y_new, f_new, stats)``, the
+    step's data for its continuous extension (``method.interpolant``).
+    """
     if _fsal(method):
         def step(system, t, y, h, f0):
             y_new, _, stats = method.step(system, t, y, h, f0)
-            return y_new, stats["f_new"]
+            return (y_new, stats["f_new"], stats) if keep_stats else (y_new, stats["f_new"])
     else:
         def step(system, t, y, h, f0):
             return method.step(system, t, y, h)[0], None
@@ -167,20 +172,22 @@ def _grid(t0, t1, n_steps):
     return t.at[-1].set(t1)
 
 
-def _march(system, method, y0, t, unroll=1, collect=False):
+def _march(system, method, y0, t, unroll=1, collect=False, keep_stats=False):
     """Fixed steps over the grid ``t`` (``(n+1,)``) as one ``lax.scan``.
 
     Returns the final state, or with ``collect`` the ``(n, *point_shape)`` states after
-    each step.
+    each step; with ``keep_stats`` also each step's interpolation data, as
+    ``(states, stats)`` (each leaf of ``stats`` with a leading step axis).
     """
     lax = _jax().lax
-    step = _step_function(method)
+    step = _step_function(method, keep_stats)
     f0 = system.f(t[0], y0) if _fsal(method) else None
 
     def body(carry, th):
         y, f = carry
-        y_new, f_new = step(system, th[0], y, th[1], f)
-        return (y_new, f_new), (y_new if collect else None)
+        y_new, f_new, *stats = step(system, th[0], y, th[1], f)
+        out = (y_new, stats[0]) if keep_stats else y_new
+        return (y_new, f_new), (out if collect else None)
 
     (y, _), ys = lax.scan(body, (y0, f0), (t[:-1], t[1:] - t[:-1]), unroll=unroll)
     return ys if collect else y
@@ -209,13 +216,14 @@ def _cached(build, generator, method, action, *rest):
     return hit
 
 
-def _compiled_march(generator, method, action, coords, kind, has_args, unroll, collect):
+def _compiled_march(generator, method, action, coords, kind, has_args, unroll, collect,
+                    keep_stats=False):
     """A jitted ``(y0, t, args) -> state(s)``, cached on everything static."""
     jax = _jax()
 
     def run(y0, t, args):
         system = JaxSystem(generator, action, coords, kind=kind, args=args if has_args else _NO_ARGS)
-        return _march(system, method, y0, t, unroll, collect)
+        return _march(system, method, y0, t, unroll, collect, keep_stats)
 
     return jax.jit(run)
 
@@ -294,13 +302,6 @@ def _fevals_counter(generator, method, action, coords, kind, has_args, shape):
     return per_step
 
 
-def _unsupported(**options):
-    bad = [name for name, value in options.items() if value]
-    if bad:
-        raise ValueError(f"backend='jax' does not support {', '.join(bad)} yet; use the NumPy "
-                         "backend (backend='numpy') for dense output, t_eval and events")
-
-
 def solve_jax(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
               check=True, tol=1e-10, rtol=1e-6, atol=1e-9, first_step=None, max_step=np.inf,
               max_steps=1_000_000, dense_output=False, t_eval=None, events=None, args=None,
@@ -313,14 +314,22 @@ def solve_jax(generator, y0, t_span, h=None, method="rkmk4", action=None, coordi
     is called again until ``t1`` (so ``max_steps`` is no memory bound). Compilation is
     cached per generator, method, action and shapes: the second solve of the same problem
     (any ``y0``, ``t_span``, ``h`` giving the same number of steps, tolerances) runs
-    without recompiling. Dense output, ``t_eval`` and events are NumPy-only for now.
+    without recompiling.
+
+    Dense output, ``t_eval`` and events: the compiled loop also keeps each step's
+    interpolation data (stage derivatives), and the steps are then handed to the NumPy
+    driver's recorder, so interpolants, ``t_eval`` points and event times are those of the
+    NumPy path, computed with NumPy: ``sol.sol`` takes and returns NumPy arrays, and the
+    generator and event functions are called there with NumPy arrays (which ``jax.numpy``
+    functions accept; ``rkmk87``'s dense output evaluates the generator three more times
+    in each step it is asked inside). A terminal event cuts the solution, but the
+    compiled loop has already run to ``t1``.
 
     A generator or step that produces NaN or inf ends the solution before that step
     (``success=False``, the time in ``message``), as on the NumPy path; ``args``, if
     given, is passed to the generator as ``generator(t, y, args)``.
     """
     jnp = _jax().numpy
-    _unsupported(dense_output=dense_output, t_eval=t_eval is not None, events=bool(events))
     if not callable(generator):
         raise TypeError(f"generator must be callable as generator(t, y); got {generator!r}")
     t0, t1 = _check_span(t_span)
@@ -334,38 +343,80 @@ def solve_jax(generator, y0, t_span, h=None, method="rkmk4", action=None, coordi
         from .solve import _adaptive_names
         raise ValueError(f"method {method.name!r} has no error estimate: give a step size h, or "
                          f"choose an adaptive method ({_adaptive_names()})")
+    dense = needs_dense(dense_output, t_eval, events)
+    if dense:  # checks t_eval, the events and the method's continuous extension first
+        record, tracker = recorder(method, y0_np, t0, t1, dense_output, t_eval, events)
+        interpolation = System(generator if not has_args else lambda t, y: generator(t, y, args),
+                               action, coords, kind=kind)
     if t0 == t1:
+        if dense:
+            return _on_jax(record.solution(interpolation, method, True, 0,
+                                           "t0 == t1: nothing to do", tracker, 0))
         return Solution(jnp.asarray([t0]), y0[None], 0, True, 0, "t0 == t1: nothing to do",
                         method.name)
     per_step = _cached(_fevals_counter, generator, method, action, coords, kind, has_args,
                        y0.shape)(y0, args)
     if adaptive:
-        return _solve_adaptive(generator, y0, t0, t1, method, action, coords, kind, args, rtol,
-                               atol, first_step, max_step, max_steps, buffer, per_step)
-    h = _check_step(h)
-    t = step_times(t0, t1, h)
-    run = _cached(_compiled_march, generator, method, action, coords, kind, has_args, int(unroll),
-                  True)
-    ys = jnp.concatenate([y0[None], run(y0, jnp.asarray(t), args)])
-    nfev = per_step * (len(t) - 1) + (1 if _fsal(method) else 0)
-    return _finish(method, jnp.asarray(t), ys, nfev, len(t) - 1, 0, None)
+        t, ys, stats, nfev, n_rejected, failure = _solve_adaptive(
+            generator, y0, t0, t1, method, action, coords, kind, args, rtol, atol, first_step,
+            max_step, max_steps, buffer, per_step, dense)
+    else:
+        h = _check_step(h)
+        t = step_times(t0, t1, h)
+        run = _cached(_compiled_march, generator, method, action, coords, kind, has_args,
+                      int(unroll), True, dense)
+        out = run(y0, jnp.asarray(t), args)
+        states, stats = out if dense else (out, None)
+        ys = jnp.concatenate([y0[None], states])
+        t, n_rejected, failure = jnp.asarray(t), 0, None
+        nfev = per_step * (len(t) - 1) + (1 if _fsal(method) else 0)
+    t, ys, failure = _cut_at_nonfinite(t, ys, failure)
+    if dense:
+        return _dense_solution(interpolation, method, t, ys, stats, nfev, n_rejected, failure,
+                               record, tracker)
+    if failure is None:
+        return Solution(t, ys, nfev, True, 0, "reached the end of the interval", method.name,
+                        n_steps=len(t) - 1, n_rejected=n_rejected)
+    return Solution(t, ys, nfev, False, -1, f"step failed: {failure}", method.name,
+                    n_steps=len(t) - 1, n_rejected=n_rejected)
 
 
-def _finish(method, t, ys, nfev, n_steps, n_rejected, failure):
-    """A :class:`Solution` cut before the first non-finite state (if any)."""
+def _cut_at_nonfinite(t, ys, failure):
+    """``(t, ys, failure)`` cut before the first non-finite state, if any, and why."""
     jnp = _jax().numpy
     finite = np.asarray(jnp.isfinite(ys.reshape(ys.shape[0], -1)).all(axis=1))
     if failure is None and not finite.all():
         k = int(np.argmin(finite))  # first non-finite state: the step from t[k-1] failed
-        failure = (f"step failed: the state became NaN or inf in the step from t = "
-                   f"{float(t[k - 1])!r} to {float(t[k])!r} (the generator returned NaN or inf, "
-                   "or the step is too large for the group's coordinate map)")
-        t, ys, n_steps = t[:k], ys[:k], k - 1
-    if failure is None:
-        return Solution(t, ys, nfev, True, 0, "reached the end of the interval", method.name,
-                        n_steps=n_steps, n_rejected=n_rejected)
-    return Solution(t, ys, nfev, False, -1, failure, method.name, n_steps=n_steps,
-                    n_rejected=n_rejected)
+        failure = (f"the state became NaN or inf in the step from t = {float(t[k - 1])!r} to "
+                   f"{float(t[k])!r} (the generator returned NaN or inf, or the step is too "
+                   "large for the group's coordinate map)")
+        t, ys = t[:k], ys[:k]
+    return t, ys, failure
+
+
+def _dense_solution(system, method, t, ys, stats, nfev, n_rejected, failure, record, tracker):
+    """The compiled steps through the NumPy driver's recorder (dense output, ``t_eval``,
+    events); ``system`` is a NumPy :class:`~lieflow.methods.System` of the generator."""
+    tree_map = _jax().tree_util.tree_map
+    t, ys, stats = np.asarray(t), np.asarray(ys), tree_map(np.asarray, stats)
+
+    def steps():
+        for k in range(len(t) - 1):
+            yield t[k], ys[k], t[k + 1], ys[k + 1], tree_map(lambda a: a[k], stats)
+        if failure is not None:
+            raise StepFailure(failure)
+
+    status, message = record_steps(steps(), system, method, record, tracker)
+    sol = record.solution(system, method, status >= 0, status, message, tracker, n_rejected)
+    sol.nfev = nfev + system.nfev  # rkmk87's dense output evaluates the generator too
+    return _on_jax(sol)
+
+
+def _on_jax(sol):
+    """``sol`` with ``t`` and ``y`` as JAX arrays, as the compiled path returns them."""
+    jnp = _jax().numpy
+    sol.t, sol.y = jnp.asarray(sol.t), jnp.asarray(sol.y)
+    return sol
 
 
 # --- adaptive steps --------------------------------------------------------------
@@ -396,8 +447,9 @@ def _initial_step(system, method, t0, y0, f0, t1, rtol, atol, max_step):
 _RUNNING, _MAX_STEPS, _UNDERFLOW, _NONFINITE = 0, 1, 2, 3
 
 
-def _compiled_adaptive(generator, method, action, coords, kind, has_args, buffer):
-    """Jitted ``start`` (f0 and the first step) and ``advance`` (fill one buffer) functions."""
+def _compiled_adaptive(generator, method, action, coords, kind, has_args, buffer, keep_stats):
+    """Jitted ``start`` (f0 and the first step) and ``advance`` (fill one buffer) functions;
+    with ``keep_stats`` the buffer also holds each step's interpolation data."""
     jax = _jax()
     jnp, lax = jax.numpy, jax.lax
     k = method.error_order + 1
@@ -415,13 +467,18 @@ def _compiled_adaptive(generator, method, action, coords, kind, has_args, buffer
         direction = jnp.where(t1 >= carry["t"], 1.0, -1.0)
         T = jnp.zeros((buffer,), carry["t"].dtype)
         Y = jnp.zeros((buffer,) + carry["y"].shape, carry["y"].dtype)
+        S = None
+        if keep_stats:
+            shapes = jax.eval_shape(lambda y, f: method.step(system, t1, y, t1, f)[2], carry["y"],
+                                    carry["f0"])
+            S = jax.tree_util.tree_map(lambda a: jnp.zeros((buffer,) + a.shape, a.dtype), shapes)
 
         def cond(state):
-            c, _, _, count = state
+            c, _, _, _, count = state
             return (direction * (t1 - c["t"]) > 0) & (c["status"] == _RUNNING) & (count < buffer)
 
         def body(state):
-            c, T, Y, count = state
+            c, T, Y, S, count = state
             t, y, f0, h = c["t"], c["y"], c["f0"], c["h"]
             attempts = c["attempts"] + 1
             spacing = 10 * jnp.abs(jnp.nextafter(t, direction * jnp.inf) - t)
@@ -458,25 +515,30 @@ def _compiled_adaptive(generator, method, action, coords, kind, has_args, buffer
                 fail_t=jnp.where(ok, c["fail_t"], t),
                 fail_h=jnp.where(ok, c["fail_h"], jnp.where(status == _NONFINITE, hs, h)),
             )
+            if keep_stats:
+                S = jax.tree_util.tree_map(lambda b, v: b.at[count].set(v), S, stats)
             # the slot is overwritten until a step is accepted into it
-            return new, T.at[count].set(t_new), Y.at[count].set(y_new), count + accept
+            return new, T.at[count].set(t_new), Y.at[count].set(y_new), S, count + accept
 
-        carry, T, Y, count = lax.while_loop(cond, body, (carry, T, Y, jnp.asarray(0)))
-        return carry, T, Y, count
+        return lax.while_loop(cond, body, (carry, T, Y, S, jnp.asarray(0)))
 
     return jax.jit(start), jax.jit(advance)
 
 
 def _solve_adaptive(generator, y0, t0, t1, method, action, coords, kind, args, rtol, atol,
-                    first_step, max_step, max_steps, buffer, per_step):
-    jnp = _jax().numpy
+                    first_step, max_step, max_steps, buffer, per_step, keep_stats):
+    """The accepted steps ``(t, ys, stats, nfev, n_rejected, failure)``: ``stats`` (with
+    ``keep_stats``, else None) has one entry per step along each leaf's first axis;
+    ``failure`` says why the steps ended early, or is None."""
+    jax = _jax()
+    jnp = jax.numpy
     rtol, atol = _check_positive(rtol, "rtol"), _check_positive(atol, "atol")
     max_step = _check_positive(max_step, "max_step")
     if first_step is not None:
         first_step = _check_step(first_step)
     buffer = int(buffer)
     start, advance = _cached(_compiled_adaptive, generator, method, action, coords, kind,
-                             args is not None, buffer)
+                             args is not None, buffer, bool(keep_stats))
     f0, h = start(y0, t0, t1, rtol, atol, max_step, args)
     if first_step is not None:
         h = jnp.asarray(first_step, dtype=h.dtype)
@@ -485,13 +547,15 @@ def _solve_adaptive(generator, y0, t0, t1, method, action, coords, kind, args, r
                  just_rejected=jnp.asarray(False), attempts=jnp.asarray(0),
                  rejected=jnp.asarray(0), status=jnp.asarray(_RUNNING),
                  fail_t=jnp.asarray(t0, dtype=float), fail_h=jnp.asarray(0.0))
-    ts, ys = [jnp.asarray([t0])], [y0[None]]
+    ts, ys, stats = [jnp.asarray([t0])], [y0[None]], []
     direction = 1.0 if t1 >= t0 else -1.0
     while True:
-        carry, T, Y, count = advance(carry, t1, rtol, atol, max_step, max_steps, args)
+        carry, T, Y, S, count = advance(carry, t1, rtol, atol, max_step, max_steps, args)
         count = int(count)
         ts.append(T[:count])
         ys.append(Y[:count])
+        if keep_stats:
+            stats.append(jax.tree_util.tree_map(lambda a: a[:count], S))
         status, t_now = int(carry["status"]), float(carry["t"])
         if status != _RUNNING or not direction * (t1 - t_now) > 0:
             break
@@ -500,17 +564,18 @@ def _solve_adaptive(generator, y0, t0, t1, method, action, coords, kind, args, r
     nfev = (1 if first_step is not None else 2) + per_step * attempts
     failure = None
     if status == _MAX_STEPS:
-        failure = f"step failed: max_steps = {max_steps} reached at t = {float(carry['fail_t'])!r}"
-        attempts -= 1  # the attempt over the limit was not taken
-        nfev -= per_step
+        failure = f"max_steps = {max_steps} reached at t = {float(carry['fail_t'])!r}"
+        nfev -= per_step  # the attempt over the limit was not taken
     elif status == _UNDERFLOW:
-        failure = (f"step failed: step size {float(carry['fail_h']):.3g} fell below the spacing of "
-                   f"floats at t = {float(carry['fail_t'])!r}")
+        failure = (f"step size {float(carry['fail_h']):.3g} fell below the spacing of floats at "
+                   f"t = {float(carry['fail_t'])!r}")
         nfev -= per_step
     elif status == _NONFINITE:
         tf, hf = float(carry["fail_t"]), float(carry["fail_h"])
-        failure = (f"step failed: the state became NaN or inf in the step from t = {tf!r} to "
-                   f"{tf + hf!r} (the generator returned NaN or inf, or the step is too large "
-                   "for the group's coordinate map)")
-    t = jnp.concatenate(ts)
-    return _finish(method, t, jnp.concatenate(ys), nfev, len(t) - 1, int(carry["rejected"]), failure)
+        failure = (f"the state became NaN or inf in the step from t = {tf!r} to {tf + hf!r} (the "
+                   "generator returned NaN or inf, or the step is too large for the group's "
+                   "coordinate map)")
+    if keep_stats:
+        stats = jax.tree_util.tree_map(lambda *parts: jnp.concatenate(parts), *stats)
+    return (jnp.concatenate(ts), jnp.concatenate(ys), stats if keep_stats else None, nfev,
+            int(carry["rejected"]), failure)

@@ -69,7 +69,7 @@ class Solution:
                 f"nfev={self.nfev}, t=[{self.t[0]:g} .. {self.t[-1]:g}], message={self.message!r})")
 
 
-class _StepFailure(Exception):
+class StepFailure(Exception):
     """Ends the march; the message says why and when."""
 
 
@@ -208,16 +208,7 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
         max_step = _check_positive(max_step, "max_step")
         if first_step is not None:
             first_step = _check_step(first_step)
-    event_list = [] if events is None else (list(events) if isinstance(events, (list, tuple)) else [events])
-    needs_dense = dense_output or t_eval is not None or bool(event_list)
-    if needs_dense and not hasattr(method, "interpolant"):
-        raise ValueError(f"method {method.name!r} has no continuous extension; dense output, "
-                         f"t_eval and events need one of: {_adaptive_names()}")
-    direction = 1.0 if t1 >= t0 else -1.0
-    t_eval = _check_t_eval(t_eval, t0, t1, direction)
-
-    record = _Recorder(y0, t0, t_eval, dense_output)
-    tracker = EventTracker(event_list, t0, y0) if event_list else None
+    record, tracker = recorder(method, y0, t0, t1, dense_output, t_eval, events)
     if t0 == t1:
         return record.solution(system, method, True, 0, "t0 == t1: nothing to do", tracker, 0)
 
@@ -225,24 +216,47 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
         steps = _AdaptiveSteps(system, method, y0, t0, t1, rtol, atol, first_step, max_step, max_steps)
     else:
         steps = _fixed_steps(system, method, y0, t0, t1, h)
-    status, message = 0, "reached the end of the interval"
+    status, message = record_steps(steps, system, method, record, tracker)
+    return record.solution(system, method, status >= 0, status, message, tracker,
+                           getattr(steps, "rejected", 0))
+
+
+def needs_dense(dense_output, t_eval, events) -> bool:
+    """Whether the steps' continuous extensions are needed."""
+    return bool(dense_output) or t_eval is not None or bool(events)
+
+
+def recorder(method, y0, t0, t1, dense_output, t_eval, events):
+    """The checked ``(_Recorder, EventTracker or None)`` for :func:`record_steps`."""
+    event_list = [] if events is None else (list(events) if isinstance(events, (list, tuple)) else [events])
+    if needs_dense(dense_output, t_eval, events) and not hasattr(method, "interpolant"):
+        raise ValueError(f"method {method.name!r} has no continuous extension; dense output, "
+                         f"t_eval and events need one of: {_adaptive_names()}")
+    direction = 1.0 if t1 >= t0 else -1.0
+    record = _Recorder(y0, t0, _check_t_eval(t_eval, t0, t1, direction), dense_output)
+    return record, (EventTracker(event_list, t0, y0) if event_list else None)
+
+
+def record_steps(steps, system, method, record, tracker):
+    """Hand the accepted steps ``(t_old, y_old, t_new, y_new, stats)`` to ``record`` and
+    ``tracker``, building each step's interpolant when they need it; a
+    :class:`StepFailure` raised by ``steps`` ends them. Returns ``(status, message)``."""
+    dense = record.t_eval is not None or record.pieces is not None or tracker is not None
     try:
         for t_old, y_old, t_new, y_new, stats in steps:
             piece = None
-            if needs_dense:
+            if dense:
                 u = method.interpolant(system, t_old, y_old, t_new - t_old, stats)
                 piece = StepInterpolant(t_old, t_new, y_old, u, system)
             if tracker is not None:
                 stop = tracker.check(piece, t_new, y_new)
                 if stop is not None:
                     record.add(t_old, t_new, stop[1], piece, t_end=stop[0])
-                    status, message = 1, "a terminal event occurred"
-                    break
+                    return 1, "a terminal event occurred"
             record.add(t_old, t_new, y_new, piece)
-    except _StepFailure as failure:
-        status, message = -1, f"step failed: {failure}"
-    return record.solution(system, method, status >= 0, status, message, tracker,
-                           getattr(steps, "rejected", 0))
+    except StepFailure as failure:
+        return -1, f"step failed: {failure}"
+    return 0, "reached the end of the interval"
 
 
 def _check_t_eval(t_eval, t0, t1, direction):
@@ -306,11 +320,11 @@ class _Recorder:
 
 
 def _guarded(fn):
-    """Run one step attempt, turning a failing generator into :class:`_StepFailure`."""
+    """Run one step attempt, turning a failing generator into :class:`StepFailure`."""
     try:
         return fn()
     except GeneratorError as err:
-        raise _StepFailure(str(err)) from None
+        raise StepFailure(str(err)) from None
 
 
 def _fixed_steps(system, method, y0, t0, t1, h):
@@ -323,7 +337,7 @@ def _fixed_steps(system, method, y0, t0, t1, h):
         hk = t[k + 1] - t[k]
         y_new, _, stats = _guarded(lambda: step(system, t[k], y, hk, **fsal))
         if not np.isfinite(y_new).all():
-            raise _StepFailure(_locate_nonfinite(method, system, t[k], y, hk))
+            raise StepFailure(_locate_nonfinite(method, system, t[k], y, hk))
         yield t[k], y, t[k + 1], y_new, stats
         y = y_new
         if fsal:  # the generator at the new point starts the next step
@@ -351,17 +365,17 @@ class _AdaptiveSteps:
         while direction * (t1 - t) > 0:
             attempts += 1
             if attempts > max_steps:
-                raise _StepFailure(f"max_steps = {max_steps} reached at t = {float(t)!r}")
+                raise StepFailure(f"max_steps = {max_steps} reached at t = {float(t)!r}")
             spacing = 10 * abs(np.nextafter(t, direction * np.inf) - t)
             if h < spacing:
-                raise _StepFailure(f"step size {h:.3g} fell below the spacing of floats at t = {float(t)!r}")
+                raise StepFailure(f"step size {h:.3g} fell below the spacing of floats at t = {float(t)!r}")
             t_new = t + direction * h
             if direction * (t_new - t1) > 0 or abs(t1 - t_new) < spacing:
                 t_new = t1
             hs = t_new - t
             y_new, e, stats = _guarded(lambda: method.step(system, t, y, hs, f0))
             if not (np.isfinite(y_new).all() and np.isfinite(stats["f_new"]).all()):
-                raise _StepFailure(_locate_nonfinite(method, system, t, y, hs))
+                raise StepFailure(_locate_nonfinite(method, system, t, y, hs))
             err = method.error_norm(system, y, y_new, e, rtol, atol)
             if err <= 1.0:
                 factor = SAFETY * max(err, 1e-10) ** (-PI_ALPHA / k) * err_prev ** (PI_BETA / k)
