@@ -26,6 +26,11 @@ Generators (both exactly Example 23's field):
   ``vee(A y + y^T A)`` is 6 products; written with ``...`` indexing it also takes a
   batch on the NumPy backend. It differs from ``literal`` by round-off only.
 
+One more ensemble row uses ``cheap``, a state-dependent field of a few additions (not
+Example 23), to show lieflow's own cost per trajectory-step: the rest of the ``fused``
+figure is the field's three float64 sines per evaluation, which XLA's CPU backend
+evaluates one element at a time.
+
 Run ``python benchmarks/compiled.py [--full]``; results go to
 ``benchmarks/results/compiled.json``. About 2-3 minutes on 2 busy cores.
 """
@@ -84,6 +89,11 @@ def fused(t, y):
     return xp.stack([(a0 * y11 - a1 * y01) - (a2 * y02 - a0 * y22),
                      (a1 * y22 - a2 * y12) - (a0 * y10 - a1 * y00),
                      (a2 * y00 - a0 * y20) - (a1 * y21 - a2 * y11)], axis=-1)
+
+
+def cheap(t, y):
+    """A state-dependent field of negligible cost (not Example 23): lieflow's part alone."""
+    return 0.3 * y[..., 0, :] + 0.1
 
 
 def timed(fn, repeats=REPEATS):
@@ -197,13 +207,15 @@ def main(full=False):
     ens = [ensemble("jax", 10_000, 1000, REPEATS),
            ensemble("jax", 10_000, 300, REPEATS, devices=one),
            ensemble("jax", 10_000, 300, 1, gen=literal),
+           ensemble("jax", 10_000, 300, REPEATS, gen=cheap),
            ensemble("jax", 100_000, 1000 if full else BIG_STEPS, 1),
            ensemble("numpy", 10_000, 100, REPEATS), ensemble("numpy", 100_000, 20, 1)]
     info["load_average_after"] = round(os.getloadavg()[0], 2)
     best_single = min(single, key=lambda r: r["us_per_step"])
     best_jax = min((r for r in ens if r["backend"] == "jax" and r["generator"] == "fused"),
                    key=lambda r: r["ns_per_trajectory_step"])
-    best_jax_one = min((r for r in ens if r["backend"] == "jax" and r["devices"] == 1),
+    best_jax_one = min((r for r in ens if r["backend"] == "jax" and r["devices"] == 1
+                        and r["generator"] == "fused"),
                        key=lambda r: r["ns_per_trajectory_step"])
     best_numpy = min((r for r in ens if r["backend"] == "numpy"),
                      key=lambda r: r["ns_per_trajectory_step"])
@@ -215,6 +227,8 @@ def main(full=False):
         "ensemble_jax_ns": best_jax["ns_per_trajectory_step"],
         "ensemble_jax_devices": best_jax["devices"],
         "ensemble_jax_one_device_ns": best_jax_one["ns_per_trajectory_step"],
+        "ensemble_jax_cheap_field_ns": next(r["ns_per_trajectory_step"] for r in ens
+                                            if r["generator"] == "cheap"),
         "ensemble_numpy_ns": best_numpy["ns_per_trajectory_step"],
         "ensemble_speedup": best_numpy["ns_per_trajectory_step"] / best_jax["ns_per_trajectory_step"],
         "ensemble_target_ns": TARGET_NS_PER_TRAJECTORY_STEP,
@@ -227,7 +241,8 @@ def main(full=False):
         print(f"time to 1e-8: rkmk4_opt {1e3 * wp['rkmk4_opt_s']:.2f} ms, rk4 {1e3 * wp['rk4_s']:.2f} "
               f"ms, ratio {wp['ratio']:.2f} (target <= 1)")
     print(f"ensemble: JAX {summary['ensemble_jax_ns']:.0f} ns ({best_jax['devices']} devices; one: "
-          f"{summary['ensemble_jax_one_device_ns']:.0f}), NumPy {summary['ensemble_numpy_ns']:.0f} "
+          f"{summary['ensemble_jax_one_device_ns']:.0f}; cheap field, lieflow's part: "
+          f"{summary['ensemble_jax_cheap_field_ns']:.0f}), NumPy {summary['ensemble_numpy_ns']:.0f} "
           f"ns per trajectory-step (target <= {TARGET_NS_PER_TRAJECTORY_STEP:.0f}); 10^5 x 1000 "
           f"steps: about {summary['ensemble_1e5_x_1000_s_estimate']:.0f} s")
     print(f"load average before/after: {info['load_average']} / {info['load_average_after']}")

@@ -157,9 +157,11 @@ def test_jax_ensemble_equals_numpy_ensemble(jax, method):
     assert ens.y.shape == ref.y.shape == (len(ref.t), 5, 3, 3) and ens.nfev == ref.nfev
     np.testing.assert_allclose(np.asarray(ens.t), ref.t, rtol=0, atol=0)
     np.testing.assert_allclose(np.asarray(ens.y), ref.y, rtol=0, atol=1e-12)
-    final = solve_ensemble(ex23_batched, R0s, (0.0, 1.0), backend="jax", save="final", **kw)
-    np.testing.assert_allclose(np.asarray(final.y[-1]), ref.y[-1], rtol=0, atol=1e-12)
-    assert final.y.shape == (2, 5, 3, 3)
+    for block in (64, 2):  # one block; three blocks of two, the last padded
+        final = solve_ensemble(ex23_batched, R0s, (0.0, 1.0), backend="jax", save="final",
+                               block=block, **kw)
+        np.testing.assert_allclose(np.asarray(final.y[-1]), ref.y[-1], rtol=0, atol=1e-12)
+        assert final.y.shape == (2, 5, 3, 3)
 
 
 def test_jax_ensemble_with_parameters(jax):
@@ -235,8 +237,9 @@ def test_jax_ensemble_split_over_two_cpu_devices():
         "assert ens.y.shape == (11, 5, 3, 3), ens.y.shape\n"
         "np.testing.assert_allclose(np.asarray(ens.y), ref.y, atol=1e-12)\n"
         "np.testing.assert_allclose(np.asarray(one.y), ref.y, atol=1e-12)\n"
-        "fin = solve_ensemble(gen, R0s, (0, 1), backend='jax', save='final', **kw)\n"
-        "np.testing.assert_allclose(np.asarray(fin.y[-1]), ref.y[-1], atol=1e-12)\n")
+        "for block in (64, 2):  # blocks per device: one; two of two, the last padded\n"
+        "    fin = solve_ensemble(gen, R0s, (0, 1), backend='jax', save='final', block=block, **kw)\n"
+        "    np.testing.assert_allclose(np.asarray(fin.y[-1]), ref.y[-1], atol=1e-12)\n")
     env = dict(os.environ, XLA_FLAGS="--xla_force_host_platform_device_count=2",
                JAX_PLATFORMS="cpu",
                PYTHONPATH=os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")]))
