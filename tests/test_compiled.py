@@ -289,6 +289,18 @@ def test_vmap_over_parameters_and_vectors():
         assert abs(np.linalg.norm(m) - 1.0) < 1e-14  # the sphere is kept
 
 
+def test_solvers_compile_with_the_cpu_options():
+    # the solvers' functions get XLA's loop emitters on the CPU (a speed choice, same math)
+    f = compiled.jit(lambda x: jnp.sin(x) * 2.0)
+    np.testing.assert_allclose(np.asarray(f(jnp.arange(3.0))), 2.0 * np.sin(np.arange(3.0)),
+                               rtol=1e-15)
+    if jax.default_backend() == "cpu":
+        assert compiled._compiler_options == [compiled._CPU_OPTIONS]
+    # integrate's function may run inside a user's jit, where JAX refuses compiler options
+    inner = jax.jit(lambda R: compiled.integrate(ex23_jax, R, 0.0, 1.0, 4, action=example23.ACTION))
+    assert np.isfinite(np.asarray(inner(example23.Y0))).all()
+
+
 def test_compiled_function_is_reused():
     compiled._CACHE.clear()
     for _ in range(3):  # a new LeftAction each time, as users write it

@@ -31,6 +31,12 @@ and 8.3e-7) and the state stays within 2e-6 and 4e-6 of SO(3); round-off then gr
 about linearly with the step count (h = 0.001: 1.6e-3 rad, 2.3e-4 off SO(3)), so
 float32 suits short horizons and ensembles that need about 1e-4.
 
+Compiler options. On the CPU, the solvers' compiled functions (``backend="jax"``,
+``solve_ensemble``) are compiled with XLA's older loop emitters (:data:`_CPU_OPTIONS`),
+about 20% faster for these small elementwise kernels; the option applies to those
+functions only. :func:`integrate` runs with JAX's defaults, since it may be called inside
+the user's own ``jit``, which fixes the options.
+
 The generator must be traceable: use ``jax.numpy`` (``jnp.sin``, ``jnp.stack``) instead
 of ``numpy``, and ``jnp.where`` / ``lax.cond`` instead of Python ``if`` on values. A
 generator that is not gets a :class:`TypeError` saying so.
@@ -72,6 +78,35 @@ def _jax():
 def setup():
     """Import JAX and turn on float64 (see the module docstring); returns the ``jax`` module."""
     return _jax()
+
+
+#: XLA CPU options for lieflow's compiled functions. The older loop emitters (instead of
+#: the MLIR fusion emitters of JAX 0.5+) run the many small elementwise fusions of a
+#: Lie group step faster: measured on Example 23 (rkmk4, 2-core x86-64, JAX 0.10, three
+#: alternating runs each) 237-253 instead of 304-310 ns per trajectory-step for an
+#: ensemble of 10^4 on two devices, and 1.10 instead of 1.25 us per step for one trajectory.
+_CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+_compiler_options = []
+
+
+def jit(fn, top_level=True):
+    """``jax.jit(fn)`` with :data:`_CPU_OPTIONS` when JAX runs on the CPU and accepts them
+    (checked once; a JAX without the option compiles with its defaults). JAX takes
+    compiler options only for a jit called outside any trace: ``top_level=False`` for a
+    function that may run inside the user's ``jit``, ``vmap`` or ``grad``."""
+    jax = _jax()
+    if not top_level:
+        return jax.jit(fn)
+    if not _compiler_options:
+        options = None
+        if jax.default_backend() == "cpu":
+            try:
+                jax.jit(lambda x: x + 1.0, compiler_options=_CPU_OPTIONS)(1.0)
+                options = _CPU_OPTIONS
+            except Exception:  # pragma: no cover - an XLA that dropped the option
+                options = None
+        _compiler_options.append(options)
+    return jax.jit(fn, compiler_options=_compiler_options[0])
 
 
 def is_jax_array(x) -> bool:
@@ -218,14 +253,14 @@ def _cached(build, generator, method, action, *rest):
 
 def _compiled_march(generator, method, action, coords, kind, has_args, unroll, collect,
                     keep_stats=False):
-    """A jitted ``(y0, t, args) -> state(s)``, cached on everything static."""
-    jax = _jax()
+    """A jitted ``(y0, t, args) -> state(s)``, cached on everything static; only
+    ``collect`` (the solver's) is always called outside a trace."""
 
     def run(y0, t, args):
         system = JaxSystem(generator, action, coords, kind=kind, args=args if has_args else _NO_ARGS)
         return _march(system, method, y0, t, unroll, collect, keep_stats)
 
-    return jax.jit(run)
+    return jit(run, top_level=collect)
 
 
 # --- the functional form -------------------------------------------------------
@@ -522,7 +557,7 @@ def _compiled_adaptive(generator, method, action, coords, kind, has_args, buffer
 
         return lax.while_loop(cond, body, (carry, T, Y, S, jnp.asarray(0)))
 
-    return jax.jit(start), jax.jit(advance)
+    return jit(start), jit(advance)
 
 
 def _solve_adaptive(generator, y0, t0, t1, method, action, coords, kind, args, rtol, atol,

@@ -378,4 +378,4 @@ def _compiled_ensemble(generator, method, action, coords, kind, args_key, unroll
             return march(y0s, batched)
         return lax.map(lambda block: march(*block), (y0s, batched))
 
-    return jax.jit(run)
+    return compiled.jit(run)
