@@ -11,9 +11,10 @@ runs; process CPU time alongside, which other work on the machine inflates less)
    wall time to reach 1e-8 (log-log interpolation between the bracketing runs, as in
    ``benchmarks/example23.py``), and the ratio (target <= 1);
 3. ensembles with ``lieflow.solve_ensemble(..., save="final")``: nanoseconds per
-   trajectory-step on the JAX backend (10^4 trajectories x 1000 steps, best of
-   ``REPEATS``, split over one CPU device per core; the same on one device, 10^4 x 300;
-   10^5 x ``BIG_STEPS``, once) and on the NumPy backend (10^4 x 100, 10^5 x 20); the
+   trajectory-step on the JAX backend for both transcriptions (10^4 trajectories x 1000
+   steps, best of ``REPEATS``, split over one CPU device per core; the same on one
+   device, 10^4 x 300; 10^5 x ``BIG_STEPS``, once) and on the NumPy backend (``fused``,
+   10^4 x 100, 10^5 x 20); the
    cost per trajectory-step does not depend on the number of steps, so 10^5 x 1000 is
    1000 times the per-step figure (``--full`` runs it). The script sets
    ``XLA_FLAGS=--xla_force_host_platform_device_count=<cpus>`` before JAX starts.
@@ -27,9 +28,11 @@ Generators (both exactly Example 23's field):
   batch on the NumPy backend. It differs from ``literal`` by round-off only.
 
 One more ensemble row uses ``cheap``, a state-dependent field of a few additions (not
-Example 23), to show lieflow's own cost per trajectory-step: the rest of the ``fused``
-figure is the field's three float64 sines per evaluation, which XLA's CPU backend
-evaluates one element at a time.
+Example 23), to show lieflow's own cost per trajectory-step; the rest is the field's,
+mostly its float64 sines. On one device ``literal`` is the faster transcription in
+ensembles (its one sine over the 3x3 array runs faster than three over strided
+components: 340-360 against 450-470 ns), on two the faster one varies from run to run;
+for one trajectory ``fused`` is.
 
 Run ``python benchmarks/compiled.py [--full]``; results go to
 ``benchmarks/results/compiled.json``. About 2-3 minutes on 2 busy cores.
@@ -64,6 +67,7 @@ jax = compiled.setup()
 jnp = jax.numpy
 
 REPEATS = 3
+ENSEMBLE_REPEATS = 5  # two devices share the machine with everything else: more tries
 TARGET_ERROR = 1e-8
 TARGET_US_PER_STEP = 2.0
 TARGET_NS_PER_TRAJECTORY_STEP = 200.0
@@ -204,18 +208,17 @@ def main(full=False):
     wp_rows, wp = work_precision()
     print("3. ensembles, rkmk4 (save='final')")
     one = jax.local_devices()[:1]
-    ens = [ensemble("jax", 10_000, 1000, REPEATS),
-           ensemble("jax", 10_000, 300, REPEATS, devices=one),
-           ensemble("jax", 10_000, 300, 1, gen=literal),
-           ensemble("jax", 10_000, 300, REPEATS, gen=cheap),
-           ensemble("jax", 100_000, 1000 if full else BIG_STEPS, 1),
-           ensemble("numpy", 10_000, 100, REPEATS), ensemble("numpy", 100_000, 20, 1)]
+    ens = [row for gen in (fused, literal) for row in (
+               ensemble("jax", 10_000, 1000, ENSEMBLE_REPEATS, gen=gen),
+               ensemble("jax", 10_000, 300, REPEATS, gen=gen, devices=one),
+               ensemble("jax", 100_000, 1000 if full else BIG_STEPS, 1, gen=gen))]
+    ens += [ensemble("jax", 10_000, 300, ENSEMBLE_REPEATS, gen=cheap),
+            ensemble("numpy", 10_000, 100, REPEATS), ensemble("numpy", 100_000, 20, 1)]
     info["load_average_after"] = round(os.getloadavg()[0], 2)
     best_single = min(single, key=lambda r: r["us_per_step"])
-    best_jax = min((r for r in ens if r["backend"] == "jax" and r["generator"] == "fused"),
-                   key=lambda r: r["ns_per_trajectory_step"])
-    best_jax_one = min((r for r in ens if r["backend"] == "jax" and r["devices"] == 1
-                        and r["generator"] == "fused"),
+    example23_jax = [r for r in ens if r["backend"] == "jax" and r["generator"] != "cheap"]
+    best_jax = min(example23_jax, key=lambda r: r["ns_per_trajectory_step"])
+    best_jax_one = min((r for r in example23_jax if r["devices"] == 1),
                        key=lambda r: r["ns_per_trajectory_step"])
     best_numpy = min((r for r in ens if r["backend"] == "numpy"),
                      key=lambda r: r["ns_per_trajectory_step"])
@@ -226,6 +229,7 @@ def main(full=False):
         "time_to_error": wp,
         "ensemble_jax_ns": best_jax["ns_per_trajectory_step"],
         "ensemble_jax_devices": best_jax["devices"],
+        "ensemble_jax_generator": best_jax["generator"],
         "ensemble_jax_one_device_ns": best_jax_one["ns_per_trajectory_step"],
         "ensemble_jax_cheap_field_ns": next(r["ns_per_trajectory_step"] for r in ens
                                             if r["generator"] == "cheap"),
@@ -240,7 +244,8 @@ def main(full=False):
     if wp["ratio"] is not None:
         print(f"time to 1e-8: rkmk4_opt {1e3 * wp['rkmk4_opt_s']:.2f} ms, rk4 {1e3 * wp['rk4_s']:.2f} "
               f"ms, ratio {wp['ratio']:.2f} (target <= 1)")
-    print(f"ensemble: JAX {summary['ensemble_jax_ns']:.0f} ns ({best_jax['devices']} devices; one: "
+    print(f"ensemble: JAX {summary['ensemble_jax_ns']:.0f} ns ({best_jax['generator']}, "
+          f"{best_jax['devices']} devices; one: "
           f"{summary['ensemble_jax_one_device_ns']:.0f}; cheap field, lieflow's part: "
           f"{summary['ensemble_jax_cheap_field_ns']:.0f}), NumPy {summary['ensemble_numpy_ns']:.0f} "
           f"ns per trajectory-step (target <= {TARGET_NS_PER_TRAJECTORY_STEP:.0f}); 10^5 x 1000 "
