@@ -12,7 +12,7 @@ runs; process CPU time alongside, which other work on the machine inflates less)
    ``benchmarks/example23.py``), and the ratio (target <= 1);
 3. ensembles with ``lieflow.solve_ensemble(..., save="final")``: nanoseconds per
    trajectory-step on the JAX backend for both transcriptions (10^4 trajectories x 1000
-   steps, best of ``REPEATS``, split over one CPU device per core; the same on one
+   steps, best of ``ENSEMBLE_REPEATS``, split over one CPU device per core; the same on one
    device, 10^4 x 300; 10^5 x ``BIG_STEPS``, once) and on the NumPy backend (``fused``,
    10^4 x 100, 10^5 x 20); the
    cost per trajectory-step does not depend on the number of steps, so 10^5 x 1000 is
