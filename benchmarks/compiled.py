@@ -23,16 +23,17 @@ Generators (both exactly Example 23's field):
 
 * ``literal``: ``lieflow.examples.example23.generator`` in ``jax.numpy`` (9 sines, two
   3x3 matrix products; the same floating-point operations as the NumPy original);
-* ``fused``: ``A = 3 sin(y - y^T)`` is skew, so it has 3 distinct sines, and
-  ``vee(A y + y^T A)`` is 6 products; written with ``...`` indexing it also takes a
-  batch on the NumPy backend. It differs from ``literal`` by round-off only.
+* ``fused``: ``A = 3 sin(y - y^T)`` is skew, so ``vee(A y + y^T A)`` takes 6 products
+  of its 3 distinct entries; written with ``...`` indexing it also takes a batch on the
+  NumPy backend. It differs from ``literal`` by round-off only. The sine is taken of the
+  whole 3x3 array although only 3 entries are used: XLA evaluates 9 sines of one
+  contiguous array faster than 3 of strided entries (ensembles on one device, measured:
+  320 against 470-500 ns per trajectory-step; one trajectory: 1.39-1.48 against
+  1.25-1.43 us per step, about even).
 
 One more ensemble row uses ``cheap``, a state-dependent field of a few additions (not
 Example 23), to show lieflow's own cost per trajectory-step; the rest is the field's,
-mostly its float64 sines. On one device ``literal`` is the faster transcription in
-ensembles (its one sine over the 3x3 array runs faster than three over strided
-components: 340-360 against 450-470 ns), on two the faster one varies from run to run;
-for one trajectory ``fused`` is.
+mostly its float64 sines.
 
 Run ``python benchmarks/compiled.py [--full]``; results go to
 ``benchmarks/results/compiled.json``. About 2-3 minutes on 2 busy cores.
@@ -83,13 +84,15 @@ def literal(t, y):
 
 
 def fused(t, y):
-    """Example 23's field with its 3 distinct sines; one point or a batch, NumPy or JAX."""
+    """Example 23's field through the 3 distinct entries of ``A``; one point or a batch,
+    NumPy or JAX."""
     xp = namespace(y)
+    A = 3.0 * xp.sin(y - xp.swapaxes(y, -1, -2))  # skew: a = (A21, A02, A10) = vee(A)
+    a0, a1, a2 = A[..., 2, 1], A[..., 0, 2], A[..., 1, 0]
     y00, y01, y02 = y[..., 0, 0], y[..., 0, 1], y[..., 0, 2]
     y10, y11, y12 = y[..., 1, 0], y[..., 1, 1], y[..., 1, 2]
     y20, y21, y22 = y[..., 2, 0], y[..., 2, 1], y[..., 2, 2]
-    # A = hat(a), a = 3 sin(vee(y - y^T)); B = A y; xi = vee(B - B^T)
-    a0, a1, a2 = 3.0 * xp.sin(y21 - y12), 3.0 * xp.sin(y02 - y20), 3.0 * xp.sin(y10 - y01)
+    # B = A y; xi = vee(B - B^T)
     return xp.stack([(a0 * y11 - a1 * y01) - (a2 * y02 - a0 * y22),
                      (a1 * y22 - a2 * y12) - (a0 * y10 - a1 * y00),
                      (a2 * y00 - a0 * y20) - (a1 * y21 - a2 * y11)], axis=-1)
