@@ -13,10 +13,9 @@ runs; process CPU time alongside, which other work on the machine inflates less)
 3. ensembles with ``lieflow.solve_ensemble(..., save="final")``: nanoseconds per
    trajectory-step on the JAX backend for both transcriptions (10^4 trajectories x 1000
    steps, best of ``ENSEMBLE_REPEATS``, split over one CPU device per core; the same on one
-   device, 10^4 x 300; 10^5 x ``BIG_STEPS``, once) and on the NumPy backend (``fused``,
-   10^4 x 100, 10^5 x 20); the
-   cost per trajectory-step does not depend on the number of steps, so 10^5 x 1000 is
-   1000 times the per-step figure (``--full`` runs it). The script sets
+   device, 10^4 x 300; the issue's 10^5 x 1000, once after the compiling call, about 20 s
+   each; ``--quick``: 10^5 x 100) and on the NumPy backend (``fused``, 10^4 x 100,
+   10^5 x 20). The script sets
    ``XLA_FLAGS=--xla_force_host_platform_device_count=<cpus>`` before JAX starts.
 
 Generators (both exactly Example 23's field):
@@ -35,8 +34,8 @@ One more ensemble row uses ``cheap``, a state-dependent field of a few additions
 Example 23), to show lieflow's own cost per trajectory-step; the rest is the field's,
 mostly its float64 sines.
 
-Run ``python benchmarks/compiled.py [--full]``; results go to
-``benchmarks/results/compiled.json``. About 2-3 minutes on 2 busy cores.
+Run ``python benchmarks/compiled.py [--quick]``; results go to
+``benchmarks/results/compiled.json``. About 3 minutes on 2 busy cores (1 with --quick).
 """
 
 from __future__ import annotations
@@ -72,7 +71,7 @@ ENSEMBLE_REPEATS = 5  # two devices share the machine with everything else: more
 TARGET_ERROR = 1e-8
 TARGET_US_PER_STEP = 2.0
 TARGET_NS_PER_TRAJECTORY_STEP = 200.0
-BIG_STEPS = 100
+BIG_STEPS = 1000  # the issue's 10^5 x 1000 (--quick: 100)
 RESULTS = Path(__file__).resolve().parent / "results" / "compiled.json"
 ACTION = lf.LeftAction(lf.SO3)
 
@@ -200,7 +199,7 @@ def machine():
             "load_average": round(os.getloadavg()[0], 2)}
 
 
-def main(full=False):
+def main(quick=False):
     start = time.perf_counter()
     info = machine()
     print(f"JAX {info['jax']} on {info['jax_devices']}, {info['cpus']} CPUs, "
@@ -214,7 +213,7 @@ def main(full=False):
     ens = [row for gen in (fused, literal) for row in (
                ensemble("jax", 10_000, 1000, ENSEMBLE_REPEATS, gen=gen),
                ensemble("jax", 10_000, 300, REPEATS, gen=gen, devices=one),
-               ensemble("jax", 100_000, 1000 if full else BIG_STEPS, 1, gen=gen))]
+               ensemble("jax", 100_000, 100 if quick else BIG_STEPS, 1, gen=gen))]
     ens += [ensemble("jax", 10_000, 300, ENSEMBLE_REPEATS, gen=cheap),
             ensemble("numpy", 10_000, 100, REPEATS), ensemble("numpy", 100_000, 20, 1)]
     info["load_average_after"] = round(os.getloadavg()[0], 2)
@@ -240,6 +239,8 @@ def main(full=False):
         "ensemble_speedup": best_numpy["ns_per_trajectory_step"] / best_jax["ns_per_trajectory_step"],
         "ensemble_target_ns": TARGET_NS_PER_TRAJECTORY_STEP,
         "ensemble_1e5_x_1000_s_estimate": 1e5 * 1000 * best_jax["ns_per_trajectory_step"] * 1e-9,
+        "ensemble_1e5_ns": min(r["ns_per_trajectory_step"] for r in example23_jax
+                               if r["trajectories"] == 100_000),
     }
     print(f"\nsingle trajectory: {summary['single_us_per_step']:.2f} us/step "
           f"(target <= {TARGET_US_PER_STEP}; {best_single['generator']}, unroll "
@@ -252,7 +253,8 @@ def main(full=False):
           f"{summary['ensemble_jax_one_device_ns']:.0f}; cheap field, lieflow's part: "
           f"{summary['ensemble_jax_cheap_field_ns']:.0f}), NumPy {summary['ensemble_numpy_ns']:.0f} "
           f"ns per trajectory-step (target <= {TARGET_NS_PER_TRAJECTORY_STEP:.0f}); 10^5 x 1000 "
-          f"steps: about {summary['ensemble_1e5_x_1000_s_estimate']:.0f} s")
+          f"steps: about {summary['ensemble_1e5_x_1000_s_estimate']:.0f} s; measured on 10^5 x "
+          f"{100 if quick else BIG_STEPS}: {summary['ensemble_1e5_ns']:.0f} ns")
     print(f"load average before/after: {info['load_average']} / {info['load_average_after']}")
     result = {"machine": info, "repeats": REPEATS, "single": single, "work_precision": wp_rows,
               "ensembles": ens, "summary": summary, "total_seconds": time.perf_counter() - start}
@@ -263,4 +265,4 @@ def main(full=False):
 
 
 if __name__ == "__main__":
-    main(full="--full" in sys.argv[1:])
+    main(quick="--quick" in sys.argv[1:])
