@@ -11,9 +11,9 @@ only supplies what the NumPy driver does in Python:
   the fixed steps), usable inside the user's own ``jit``, ``vmap`` and ``grad``;
 * :func:`solve_jax`, what ``lf.solve(..., backend="jax")`` runs: the fixed-step loop
   compiled as one ``lax.scan`` that collects the states, and adaptive steps as a
-  ``lax.while_loop`` over a bounded buffer (refilled until ``t1``), with the controller and
-  initial step of :mod:`lieflow.solve` written traceably (the methods' error norms trace
-  as they are).
+  ``lax.while_loop`` over a bounded buffer (refilled until ``t1``); the controller's
+  formulas, the initial step and the methods' error norms are :mod:`lieflow.solve`'s and
+  the methods' own, written to trace.
 
 Precision. The first call into the JAX path (``lf.integrate``, ``backend="jax"``)
 imports JAX and turns on ``jax_enable_x64``, unless the environment variable
@@ -52,9 +52,8 @@ import numpy as np
 from .actions import as_action
 from .coordinates import get_coordinates
 from .methods import System, get_method
-from .solve import (MAX_FACTOR, MIN_FACTOR, PI_ALPHA, PI_BETA, SAFETY, Solution, StepFailure,
-                    _check_positive, _check_span, _check_step, needs_dense, record_steps, recorder,
-                    step_times)
+from .solve import (Solution, StepFailure, _check_positive, _check_span, _check_step, _growth,
+                    _initial_step, _shrink, needs_dense, record_steps, recorder, step_times)
 
 _NO_ARGS = object()
 _jax_module = None
@@ -457,27 +456,6 @@ def _on_jax(sol):
 # --- adaptive steps --------------------------------------------------------------
 
 
-def _initial_step(system, method, t0, y0, f0, t1, rtol, atol, max_step):
-    """:func:`lieflow.solve._initial_step` (Hairer's heuristic), traceable."""
-    jnp = _jax().numpy
-    scale = atol + jnp.abs(y0) * rtol
-    d0 = jnp.sqrt(jnp.mean((y0 / scale) ** 2))
-    v0 = system.velocity(f0, y0)
-    d1 = jnp.sqrt(jnp.mean((v0 / scale) ** 2))
-    h0 = jnp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / jnp.where(d1 == 0.0, 1.0, d1))
-    h0 = jnp.minimum(jnp.minimum(h0, jnp.abs(t1 - t0)), max_step)
-    direction = jnp.where(t1 >= t0, 1.0, -1.0)
-    y1 = system.move(direction * h0 * f0, y0)
-    f1 = system.f(t0 + direction * h0, y1)
-    d2 = jnp.sqrt(jnp.mean(((system.velocity(f1, y1) - v0) / scale) ** 2)) / h0
-    p = method.error_order + 1
-    big = jnp.maximum(d1, d2)
-    h1 = jnp.where(big <= 1e-15, jnp.maximum(1e-6, h0 * 1e-3),
-                   (0.01 / jnp.where(big <= 1e-15, 1.0, big)) ** (1.0 / p))
-    h = jnp.minimum(jnp.minimum(100 * h0, h1), max_step)
-    return jnp.where(jnp.isfinite(d2), h, h0)
-
-
 #: status codes inside the adaptive loop
 _RUNNING, _MAX_STEPS, _UNDERFLOW, _NONFINITE = 0, 1, 2, 3
 
@@ -531,11 +509,8 @@ def _compiled_adaptive(generator, method, action, coords, kind, has_args, buffer
                                          jnp.where(finite, _RUNNING, _NONFINITE)))
             ok = status == _RUNNING
             accept = ok & (err <= 1.0)
-            factor = SAFETY * jnp.maximum(err, 1e-10) ** (-PI_ALPHA / k) * c["err_prev"] ** (PI_BETA / k)
-            factor = jnp.minimum(MAX_FACTOR, jnp.maximum(MIN_FACTOR, factor))
-            factor = jnp.where(c["just_rejected"], jnp.minimum(1.0, factor), factor)
-            safe_err = jnp.where(jnp.isfinite(err) & (err > 0), err, 1.0)
-            shrink = jnp.maximum(MIN_FACTOR, SAFETY * safe_err ** (-1.0 / k))
+            factor = _growth(err, c["err_prev"], k, c["just_rejected"])
+            shrink = _shrink(jnp.where(jnp.isfinite(err) & (err > 0), err, 1.0), k)
             new = dict(
                 t=jnp.where(accept, t_new, t),
                 y=jnp.where(accept, y_new, y),

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._backend import namespace
 from .actions import as_action
 from .coordinates import get_coordinates
 from .dense import DenseSolution, StepInterpolant
@@ -358,7 +359,7 @@ class _AdaptiveSteps:
         k = method.error_order + 1
         f0 = _guarded(lambda: system.f(t, y))
         h = first_step if first_step is not None else \
-            _initial_step(system, method, t, y, f0, t1, rtol, atol, max_step)
+            _guarded(lambda: _initial_step(system, method, t, y, f0, t1, rtol, atol, max_step))
         h = min(h, max_step, abs(t1 - t))
         err_prev = 1e-4  # neutral start of the PI controller
         attempts = 0
@@ -378,10 +379,7 @@ class _AdaptiveSteps:
                 raise StepFailure(_locate_nonfinite(method, system, t, y, hs))
             err = method.error_norm(system, y, y_new, e, rtol, atol)
             if err <= 1.0:
-                factor = SAFETY * max(err, 1e-10) ** (-PI_ALPHA / k) * err_prev ** (PI_BETA / k)
-                factor = min(MAX_FACTOR, max(MIN_FACTOR, factor))
-                if self.just_rejected:  # no growth right after a rejection
-                    factor = min(1.0, factor)
+                factor = _growth(err, err_prev, k, self.just_rejected)
                 yield t, y, t_new, y_new, stats
                 t, y, f0 = t_new, y_new, stats["f_new"]
                 err_prev = max(err, 1e-4)
@@ -390,27 +388,48 @@ class _AdaptiveSteps:
             else:
                 self.rejected += 1
                 self.just_rejected = True
-                h = abs(hs) * max(MIN_FACTOR, SAFETY * err ** (-1.0 / k))
+                h = abs(hs) * _shrink(err, k)
+
+
+# The controller's formulas are written with selects on a namespace (NumPy or JAX), so
+# that the compiled adaptive loop (lieflow.compiled) runs these same lines.
+
+
+def _growth(err, err_prev, k, just_rejected):
+    """Step-size factor after an accepted step with error ``err`` (PI control, exponents
+    over ``k = error order + 1``), bounded to ``[MIN_FACTOR, MAX_FACTOR]``, and no growth
+    right after a rejection."""
+    xp = namespace(err, err_prev)
+    factor = SAFETY * xp.maximum(err, 1e-10) ** (-PI_ALPHA / k) * err_prev ** (PI_BETA / k)
+    factor = xp.minimum(MAX_FACTOR, xp.maximum(MIN_FACTOR, factor))
+    return xp.where(just_rejected, xp.minimum(1.0, factor), factor)[()]
+
+
+def _shrink(err, k):
+    """Step-size factor after a rejected step with error ``err > 1``."""
+    return namespace(err).maximum(MIN_FACTOR, SAFETY * err ** (-1.0 / k))[()]
 
 
 def _initial_step(system, method, t0, y0, f0, t1, rtol, atol, max_step):
     """Hairer's starting step (Solving ODEs I, II.4), measured on the state's entries."""
+    xp = namespace(y0, f0)
     velocity = system.velocity
-    scale = atol + np.abs(y0) * rtol
-    d0 = np.sqrt(np.mean((y0 / scale) ** 2))
+    scale = atol + xp.abs(y0) * rtol
+    d0 = xp.sqrt(xp.mean((y0 / scale) ** 2))
     v0 = velocity(f0, y0)
-    d1 = np.sqrt(np.mean((v0 / scale) ** 2))
-    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-    h0 = min(h0, abs(t1 - t0), max_step)
-    direction = 1.0 if t1 >= t0 else -1.0
+    d1 = xp.sqrt(xp.mean((v0 / scale) ** 2))
+    h0 = xp.where((d0 < 1e-5) | (d1 < 1e-5), 1e-6, 0.01 * d0 / xp.where(d1 == 0.0, 1.0, d1))
+    h0 = xp.minimum(xp.minimum(h0, abs(t1 - t0)), max_step)[()]
+    direction = xp.where(t1 >= t0, 1.0, -1.0)[()]
     y1 = system.move(direction * h0 * f0, y0)
-    f1 = _guarded(lambda: system.f(t0 + direction * h0, y1))
-    d2 = np.sqrt(np.mean(((velocity(f1, y1) - v0) / scale) ** 2)) / h0
-    if not np.isfinite(d2):
-        return h0
+    f1 = system.f(t0 + direction * h0, y1)
+    d2 = xp.sqrt(xp.mean(((velocity(f1, y1) - v0) / scale) ** 2)) / h0
     p = method.error_order + 1
-    h1 = max(1e-6, h0 * 1e-3) if max(d1, d2) <= 1e-15 else (0.01 / max(d1, d2)) ** (1.0 / p)
-    return min(100 * h0, h1, max_step)
+    big = xp.maximum(d1, d2)
+    flat = big <= 1e-15
+    h1 = xp.where(flat, xp.maximum(1e-6, h0 * 1e-3), (0.01 / xp.where(flat, 1.0, big)) ** (1.0 / p))
+    h = xp.minimum(xp.minimum(100 * h0, h1), max_step)
+    return xp.where(xp.isfinite(d2), h, h0)[()]  # a non-finite probe: keep h0
 
 
 def _locate_nonfinite(method, system, t, y, h) -> str:
