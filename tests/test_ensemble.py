@@ -205,10 +205,12 @@ def test_jax_ensemble_failure(jax):
     ens = solve_ensemble(gen, R0s, (0, 1), h=0.1, method="lie_euler", action=ACTION,
                          args=np.arange(4), backend="jax")
     assert not ens.success and ens.status == -1 and "first: index 2" in ens.message
+    assert "in the step from t = 0.4" in ens.message  # the states kept end at t = 0.4
     assert len(ens.t) == 5 and np.isfinite(np.asarray(ens.y)).all()
     final = solve_ensemble(gen, R0s, (0, 1), h=0.1, method="lie_euler", action=ACTION,
                            args=np.arange(4), backend="jax", save="final")
     assert not final.success and "1 of 4 trajectories" in final.message
+    assert "before t = 1.0 (save='all' locates the step)" in final.message
 
 
 def test_jax_ensemble_needs_a_traceable_generator(jax):

@@ -199,9 +199,8 @@ def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, args_a
         finite = np.isfinite(y_new.reshape(n, -1)).all(axis=1)
         if not finite.all():
             bad = np.flatnonzero(~finite)
-            status, message = -1, (f"step failed: {bad.size} of {n} trajectories (first: index "
-                                   f"{int(bad[0])}) became NaN or inf in the step from t = "
-                                   f"{float(t[k])!r} to {float(t[k + 1])!r}")
+            status, message = -1, _nonfinite_message(bad, n, f"in the step from t = "
+                                                     f"{float(t[k])!r} to {float(t[k + 1])!r}")
             break
         y, done = y_new, k + 1
         if save == "all":
@@ -274,9 +273,8 @@ def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_ax
                                     method.name, "jax")
         first = int(np.argmin(ok))
         bad = np.flatnonzero(~finite[first])
-        message = (f"step failed: {bad.size} of {n} trajectories (first: index {int(bad[0])}) "
-                   f"became NaN or inf in the step from t = {float(t[first - 1])!r} to "
-                   f"{float(t[first])!r}")
+        message = _nonfinite_message(bad, n, f"in the step from t = {float(t[first - 1])!r} "
+                                             f"to {float(t[first])!r}")
         return EnsembleSolution(t_j[:first], ys[:first], nfev, False, -1, message, method.name,
                                 "jax")
     ys = jnp.stack([y0, out])
@@ -286,9 +284,16 @@ def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_ax
         return EnsembleSolution(t_ends, ys, nfev, True, 0, "reached the end of the interval",
                                 method.name, "jax")
     bad = np.flatnonzero(~finite)
-    message = (f"step failed: {bad.size} of {n} trajectories (first: index {int(bad[0])}) became "
-               f"NaN or inf before t = {float(t[-1])!r} (save='all' locates the step)")
+    message = _nonfinite_message(bad, n, f"before t = {float(t[-1])!r} (save='all' locates "
+                                         "the step)")
     return EnsembleSolution(t_ends, ys, nfev, False, -1, message, method.name, "jax")
+
+
+def _nonfinite_message(bad, n, when):
+    """The failure message for the trajectories ``bad`` (indices) of ``n`` that left the
+    finite numbers ``when``."""
+    return (f"step failed: {bad.size} of {n} trajectories (first: index {int(bad[0])}) became "
+            f"NaN or inf {when}")
 
 
 def _split_args(jax, args, axis, n):
