@@ -44,8 +44,6 @@ Run ``python benchmarks/adaptive.py``; the table is printed and everything is wr
 
 from __future__ import annotations
 
-import json
-import os
 import sys
 import time
 from pathlib import Path
@@ -57,7 +55,7 @@ if str(HERE) not in sys.path:  # the helpers of benchmarks/example23.py
     sys.path.insert(0, str(HERE))
 
 from example23 import (LielabField, checked, guarded_lielab_jobs, machine, measure,  # noqa: E402
-                       scipy_run, time_to_error)
+                       scipy_run, time_to_error, write_results)
 
 import lieflow as lf  # noqa: E402
 from lieflow.examples import example23 as ex  # noqa: E402
@@ -401,15 +399,10 @@ def main():
         results[problem]["lielab_check"] = check
         print_targets(problem, results[problem], check)
         print()
-    total = time.perf_counter() - start
-    info["load_average_after"] = round(os.getloadavg()[0], 2)
-    print(f"total {total:.1f} s, load average {info['load_average_after']:.2f} at the end "
-          f"({info['cpus']} cpus); results in {RESULTS}")
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps({"machine": info, "repeats": REPEATS, "tols": TOLS,
-                                   "skip_below": {f"{p} {m}": t for (p, m), t in SKIP_BELOW.items()},
-                                   "multirotor_t1": MR_T1, "rows": rows, "targets": results,
-                                   "total_seconds": total}, indent=2))
+    write_results(RESULTS, info, start, {
+        "repeats": REPEATS, "tols": TOLS,
+        "skip_below": {f"{p} {m}": t for (p, m), t in SKIP_BELOW.items()},
+        "multirotor_t1": MR_T1, "rows": rows, "targets": results})
 
 
 if __name__ == "__main__":

@@ -40,10 +40,8 @@ Run ``python benchmarks/compiled.py [--quick]``; results go to
 
 from __future__ import annotations
 
-import json
 import math
 import os
-import platform
 import sys
 import time
 from pathlib import Path
@@ -62,6 +60,10 @@ from lieflow import compiled  # noqa: E402
 from lieflow._backend import namespace  # noqa: E402
 from lieflow.ensemble import solve_ensemble  # noqa: E402
 from lieflow.examples import example23 as ex  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # the helpers of benchmarks/example23.py
+from example23 import machine as base_machine  # noqa: E402
+from example23 import time_to_error, write_results  # noqa: E402
 
 jax = compiled.setup()
 jnp = jax.numpy
@@ -138,15 +140,6 @@ def single_trajectory():
     return rows
 
 
-def time_to_error(runs, target=TARGET_ERROR):
-    pts = sorted((r["error"], r["seconds"]) for r in runs)
-    for (e_lo, t_lo), (e_hi, t_hi) in zip(pts, pts[1:]):
-        if e_lo <= target <= e_hi and e_lo < e_hi:
-            w = math.log(target / e_hi) / math.log(e_lo / e_hi)
-            return math.exp(math.log(t_hi) + w * math.log(t_lo / t_hi))
-    return None
-
-
 def work_precision():
     steps = {"rkmk4_opt": (1000, 1500, 2000, 2500, 3000), "rk4": (2000, 3000, 4000, 5000, 6000)}
     rows = []
@@ -163,7 +156,7 @@ def work_precision():
                          "error": ex.error(ex.reference(), np.asarray(R))})
             print(f"  {method:9s} n = {n:5d}: error {rows[-1]['error']:.2e}, {1e3 * wall:7.2f} ms",
                   flush=True)
-    t = {m: time_to_error([r for r in rows if r["method"] == m]) for m in steps}
+    t = {m: time_to_error([r for r in rows if r["method"] == m], target=TARGET_ERROR) for m in steps}
     ratio = None if None in t.values() else t["rkmk4_opt"] / t["rk4"]
     return rows, {"error": TARGET_ERROR, "rkmk4_opt_s": t["rkmk4_opt"], "rk4_s": t["rk4"],
                   "ratio": ratio, "target": 1.0}
@@ -191,12 +184,10 @@ def ensemble(backend, n, steps, repeats, gen=fused, devices=None):
 
 
 def machine():
+    """:func:`example23.machine` with the JAX version, devices and precision."""
     import jaxlib
-    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-            "cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
-            "jax": jax.__version__, "jaxlib": jaxlib.__version__,
-            "jax_devices": [str(d) for d in jax.devices()], "x64": bool(jax.config.jax_enable_x64),
-            "load_average": round(os.getloadavg()[0], 2)}
+    return dict(base_machine(), jax=jax.__version__, jaxlib=jaxlib.__version__,
+                jax_devices=[str(d) for d in jax.devices()], x64=bool(jax.config.jax_enable_x64))
 
 
 def main(quick=False):
@@ -216,7 +207,6 @@ def main(quick=False):
                ensemble("jax", 100_000, 100 if quick else BIG_STEPS, 1, gen=gen))]
     ens += [ensemble("jax", 10_000, 300, ENSEMBLE_REPEATS, gen=cheap),
             ensemble("numpy", 10_000, 100, REPEATS), ensemble("numpy", 100_000, 20, 1)]
-    info["load_average_after"] = round(os.getloadavg()[0], 2)
     best_single = min(single, key=lambda r: r["us_per_step"])
     example23_jax = [r for r in ens if r["backend"] == "jax" and r["generator"] != "cheap"]
     best_jax = min(example23_jax, key=lambda r: r["ns_per_trajectory_step"])
@@ -238,10 +228,10 @@ def main(quick=False):
         "ensemble_numpy_ns": best_numpy["ns_per_trajectory_step"],
         "ensemble_speedup": best_numpy["ns_per_trajectory_step"] / best_jax["ns_per_trajectory_step"],
         "ensemble_target_ns": TARGET_NS_PER_TRAJECTORY_STEP,
-        "ensemble_1e5_x_1000_s_estimate": 1e5 * 1000 * best_jax["ns_per_trajectory_step"] * 1e-9,
-        "ensemble_1e5_ns": min(r["ns_per_trajectory_step"] for r in example23_jax
-                               if r["trajectories"] == 100_000),
+        "ensemble_1e5": min((r for r in example23_jax if r["trajectories"] == 100_000),
+                            key=lambda r: r["ns_per_trajectory_step"]),
     }
+    big = summary["ensemble_1e5"]
     print(f"\nsingle trajectory: {summary['single_us_per_step']:.2f} us/step "
           f"(target <= {TARGET_US_PER_STEP}; {best_single['generator']}, unroll "
           f"{best_single['unroll']})")
@@ -252,15 +242,12 @@ def main(quick=False):
           f"{best_jax['devices']} devices; one: "
           f"{summary['ensemble_jax_one_device_ns']:.0f}; cheap field, lieflow's part: "
           f"{summary['ensemble_jax_cheap_field_ns']:.0f}), NumPy {summary['ensemble_numpy_ns']:.0f} "
-          f"ns per trajectory-step (target <= {TARGET_NS_PER_TRAJECTORY_STEP:.0f}); 10^5 x 1000 "
-          f"steps: about {summary['ensemble_1e5_x_1000_s_estimate']:.0f} s; measured on 10^5 x "
-          f"{100 if quick else BIG_STEPS}: {summary['ensemble_1e5_ns']:.0f} ns")
-    print(f"load average before/after: {info['load_average']} / {info['load_average_after']}")
-    result = {"machine": info, "repeats": REPEATS, "single": single, "work_precision": wp_rows,
-              "ensembles": ens, "summary": summary, "total_seconds": time.perf_counter() - start}
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps(result, indent=1))
-    print(f"wrote {RESULTS} ({result['total_seconds']:.0f} s)")
+          f"ns per trajectory-step (target <= {TARGET_NS_PER_TRAJECTORY_STEP:.0f}); 10^5 x "
+          f"{big['steps']}: {big['ns_per_trajectory_step']:.0f} ns ({big['generator']}, "
+          f"{big['seconds']:.1f} s)")
+    result = {"repeats": REPEATS, "single": single, "work_precision": wp_rows, "ensembles": ens,
+              "summary": summary}
+    write_results(RESULTS, info, start, result)
     return result
 
 

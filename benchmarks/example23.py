@@ -254,6 +254,17 @@ def machine():
             "load_average": round(os.getloadavg()[0], 2)}  # other work on the machine slows every timing
 
 
+def write_results(path, info, start, payload):
+    """End a benchmark: the load average now into ``info``, one line to the terminal, and
+    ``{"machine": info, **payload, "total_seconds": ...}`` to ``path`` as JSON."""
+    total = time.perf_counter() - start
+    info["load_average_after"] = round(os.getloadavg()[0], 2)
+    print(f"\ntotal {total:.1f} s, load average {info['load_average']:.2f} at the start and "
+          f"{info['load_average_after']:.2f} at the end ({info['cpus']} cpus); results in {path}")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"machine": info, **payload, "total_seconds": total}, indent=2))
+
+
 def print_table(rows):
     header = (f"{'solver':<8} {'method':<10} {'h / tol':>8} {'steps':>6} {'nfev':>7} {'error':>9} "
               f"{'|det-1|':>8} {'seconds':>8} {'us/step':>8} {'us/nfev':>8}")
@@ -308,13 +319,7 @@ def main():
     result = ratios(rows, lielab_reason)
     print()
     print_ratios(result)
-    total = time.perf_counter() - start
-    info["load_average_after"] = round(os.getloadavg()[0], 2)
-    print(f"\ntotal {total:.1f} s, load average {info['load_average_after']:.2f} at the end "
-          f"({info['cpus']} cpus); results in {RESULTS}")
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps({"machine": info, "repeats": REPEATS, "rows": rows,
-                                   "ratios": result, "total_seconds": total}, indent=2))
+    write_results(RESULTS, info, start, {"repeats": REPEATS, "rows": rows, "ratios": result})
 
 
 if __name__ == "__main__":

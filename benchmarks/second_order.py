@@ -33,13 +33,13 @@ written to ``benchmarks/results/second_order.json``.
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
 import numpy as np
 
-from example23 import machine, measure, median_us_per_step, time_to_error  # benchmarks/example23.py
+from example23 import (machine, measure, median_us_per_step, time_to_error,  # benchmarks/example23.py
+                       write_results)
 from lieflow.examples import multirotor as mr
 from lieflow.second_order import solve_embedded, solve_second_order
 
@@ -203,11 +203,8 @@ def main():
     result = {"measured": verdict(rows, steady=False), "steps_x_median_us": verdict(rows, steady=True),
               "compile_s": compile_s}
     print_verdict(result)
-    total = time.perf_counter() - start
-    print(f"\ntotal {total:.1f} s; results in {RESULTS}")
-    RESULTS.parent.mkdir(parents=True, exist_ok=True)
-    RESULTS.write_text(json.dumps({"machine": info, "t1": T1, "repeats": REPEATS, "rows": rows,
-                                   "verdict": result, "total_seconds": total}, indent=2))
+    write_results(RESULTS, info, start, {"t1": T1, "repeats": REPEATS, "rows": rows,
+                                         "verdict": result})
 
 
 if __name__ == "__main__":

@@ -166,6 +166,24 @@ def test_second_order_t_eval_on_jax():
     np.testing.assert_allclose(np.asarray(sol.w), ref.w, rtol=0, atol=1e-9)
 
 
+def test_controller_traces_to_the_numpy_values():
+    # one implementation of the initial step and the PI factors serves both paths
+    from lieflow.solve import _growth, _initial_step, _shrink, prepare
+
+    y0, system, m = prepare(ex23_jax, example23.Y0, example23.ACTION, "rkmk45", "exp", True, 1e-10)
+    f0 = system.f(0.0, y0)
+    ref = _initial_step(system, m, 0.0, y0, f0, 10.0, 1e-7, 1e-7, np.inf)
+    jsys = compiled.JaxSystem(ex23_jax, example23.ACTION)
+    got = jax.jit(lambda y, f, t1: _initial_step(jsys, m, 0.0, y, f, t1, 1e-7, 1e-7, np.inf))(
+        y0, f0, 10.0)
+    assert float(got) == pytest.approx(ref, rel=1e-13)
+    factors = jax.jit(lambda e, p, r: (_growth(e, p, 5, r), _shrink(e + 1.0, 5)))
+    for err, prev, rejected in ((0.25, 0.5, False), (1e-30, 1.0, True), (0.7, 1e-4, False)):
+        g, s_ = factors(err, prev, rejected)
+        assert float(g) == pytest.approx(_growth(err, prev, 5, rejected), rel=1e-15)
+        assert float(s_) == pytest.approx(_shrink(err + 1.0, 5), rel=1e-15)
+
+
 def test_agreement_over_many_steps():
     # 10^4 steps of Example 23: round-off differences stay far below 1e-12
     ref = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), h=1e-3, method="rkmk4_opt",

@@ -177,3 +177,46 @@ def test_linear_combination_matrix_product_equals_the_sum(shape):
     got = linear_combination(row, vectors, nonzero(row))
     assert got.shape == shape
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-14)  # round-off of 5 terms
+
+
+# --- the step-size controller (shared with the compiled path) ------------------------
+
+
+@pytest.mark.parametrize("method", ["rkmk23", "rkmk45", "rkmk87"])
+@pytest.mark.parametrize("tol", [1e-3, 1e-6, 1e-9])
+def test_initial_step_is_hairers_heuristic(method, tol):
+    # SciPy's select_initial_step is the same heuristic on the embedded ODE; lieflow probes
+    # with exp(h0 xi) y0 instead of y0 + h0 y0', a difference of O(h0) in d2 (measured
+    # 0.05-0.12% here), while a wrong exponent or factor moves h by far more than 0.5%
+    from scipy.integrate._ivp.common import select_initial_step
+
+    from lieflow.solve import _initial_step, prepare
+
+    y0, system, m = prepare(example23.generator, example23.Y0, ACTION, method, "exp", True, 1e-10)
+    h = _initial_step(system, m, 0.0, y0, system.f(0.0, y0), 10.0, tol, tol, np.inf)
+
+    def embedded(t, z):
+        y = z.reshape(3, 3)
+        return (SO3.hat(example23.generator(t, y)) @ y).ravel()
+
+    z0 = y0.ravel()
+    expected = select_initial_step(embedded, 0.0, z0, 10.0, np.inf, embedded(0.0, z0), 1.0,
+                                   m.error_order, tol, tol)
+    assert h == pytest.approx(expected, rel=5e-3)
+    # bounded by max_step and by the interval
+    assert _initial_step(system, m, 0.0, y0, system.f(0.0, y0), 10.0, tol, tol, 1e-5) == 1e-5
+    assert _initial_step(system, m, 0.0, y0, system.f(0.0, y0), 1e-7, tol, tol, np.inf) <= 1e-5
+
+
+def test_controller_factors():
+    from lieflow.solve import MAX_FACTOR, MIN_FACTOR, SAFETY, _growth, _shrink
+
+    k = 5  # an order-4 error estimate
+    # Gustafsson's PI form: SAFETY err^(-0.7/k) err_prev^(0.4/k)
+    assert _growth(0.25, 0.5, k, False) == pytest.approx(0.9 * 0.25 ** -0.14 * 0.5 ** 0.08, rel=1e-15)
+    assert _growth(1.0, 1.0, k, False) == pytest.approx(SAFETY, rel=1e-15)
+    assert _growth(1e-30, 1.0, k, False) == MAX_FACTOR  # bounded growth
+    assert _growth(1e-30, 1.0, k, True) == 1.0  # none right after a rejection
+    assert _growth(0.5, 1.0, k, True) == pytest.approx(0.9 * 0.5 ** -0.14, rel=1e-15)
+    assert _shrink(2.0, k) == pytest.approx(0.9 * 2.0 ** -0.2, rel=1e-15)
+    assert _shrink(1e12, k) == MIN_FACTOR
