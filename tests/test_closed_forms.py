@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
 from lieflow.groups import _coefficients as coef
-from lieflow.groups.base import _bernoulli_coefficients
+from lieflow.groups.base import bernoulli_coefficients
 from lieflow.groups.matrix import MatrixGroup
 from lieflow.groups.se2 import SE2
 from lieflow.groups.se3 import SE3
@@ -254,7 +254,7 @@ def test_dexp_and_dexpinv_match_the_generic_series(G, side):
     # mpmath below.
     ad, term = exact_ad(G, u), v[..., None]
     coefficient_error = 0.0
-    for k, c in enumerate(_bernoulli_coefficients(40)):
+    for k, c in enumerate(bernoulli_coefficients(40)):
         exact = float(coef.bernoulli(k) / factorial(k))
         coefficient_error = coefficient_error + abs(c - exact) * np.abs(term[..., 0]).max(axis=-1)
         term = ad @ term

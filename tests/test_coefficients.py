@@ -1,4 +1,4 @@
-"""The singular scalar coefficients of lieflow.groups._coefficients against mpmath."""
+"""The singular scalar coefficients of lieflow.groups.coefficients against mpmath."""
 
 from fractions import Fraction
 

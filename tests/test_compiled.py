@@ -397,10 +397,10 @@ def test_assemble_of_many_parts_under_jax(n, shape, batch):
 
 
 def test_divergent_series_is_nan_under_jax():
-    from lieflow.groups.base import _MAX_TERMS, _bernoulli_coefficients
+    from lieflow.groups.base import MAX_SERIES_TERMS, bernoulli_coefficients
 
     G = lf.SemidirectProduct(lf.SO3)
-    bernoulli = _bernoulli_coefficients(_MAX_TERMS)  # radius of convergence ||ad_u|| = 2 pi
+    bernoulli = bernoulli_coefficients(MAX_SERIES_TERMS)  # radius of convergence ||ad_u|| = 2 pi
     u, v = np.array([8.0, 0, 0, 0, 0, 0]), np.arange(1.0, 7.0)
     assert np.isnan(np.asarray(jax.jit(lambda a, b: G._series(a, b, bernoulli, None))(u, v))).all()
     with pytest.raises(ValueError, match="did not converge"):  # NumPy says so

@@ -24,7 +24,7 @@ float32 array made before that first call is promoted. Call :func:`lieflow.compi
 not change under a trace. float32 works: set ``JAX_ENABLE_X64=0`` in the environment
 before starting Python (or call ``jax.config.update("jax_enable_x64", False)`` after
 the first call); everything is then float32. The small-angle switch points of
-:mod:`lieflow.groups._coefficients` are tuned for float64 but both branches stay
+:mod:`lieflow.groups.coefficients` are tuned for float64 but both branches stay
 accurate to float32 round-off. Measured on Example 23 (t in [0, 10], ``rkmk4``, JAX 0.10
 CPU): at h = 0.05 and 0.01 the float32 error is 4.7e-4 and 2.6e-5 rad (float64: 4.7e-4
 and 8.3e-7) and the state stays within 2e-6 and 4e-6 of SO(3); round-off then grows

@@ -33,15 +33,15 @@ import numpy as np
 from scipy.special import factorial
 
 from .._backend import asarray, namespace
-from ._coefficients import bernoulli
+from .coefficients import bernoulli
 
 #: Most terms any series sums; the Bernoulli series converges only for ||ad_u|| < 2 pi,
 #: and at ||ad_u|| = pi its terms fall like 4^-k, so 80 terms reach round-off there.
-_MAX_TERMS = 80
+MAX_SERIES_TERMS = 80
 
 
 @functools.lru_cache(maxsize=None)
-def _bernoulli_coefficients(n_terms: int) -> np.ndarray:
+def bernoulli_coefficients(n_terms: int) -> np.ndarray:
     """``B_k / k!`` for ``k = 0 .. n_terms-1``, with ``B_1 = -1/2``, from exact fractions
     (``scipy.special.bernoulli`` has ``B_4`` wrong by 1.7e-12 relative in SciPy 1.17)."""
     return np.array([float(bernoulli(k) / Fraction(exact_factorial(k))) for k in range(n_terms)])
@@ -175,7 +175,7 @@ class LieGroup:
         """``dexp_{u,side}(v)`` (module docstring); ``order`` truncates the series at ``ad_u^order``."""
         u = _oriented(u, side)
         if order is not None:
-            return self._series(u, v, _dexp_coefficients(order + 1), order + 1)
+            return self._series(u, v, dexp_coefficients(order + 1), order + 1)
         return self._dexp_right(u, v)
 
     def dexpinv(self, u, v, side: str = "left", order: int | None = None):
@@ -186,14 +186,14 @@ class LieGroup:
         """
         u = _oriented(u, side)
         if order is not None:
-            return self._series(u, v, _bernoulli_coefficients(order + 1), order + 1)
+            return self._series(u, v, bernoulli_coefficients(order + 1), order + 1)
         return self._dexpinv_right(u, v)
 
     def _dexp_right(self, u, v):
-        return self._series(u, v, _dexp_coefficients(_MAX_TERMS), None)
+        return self._series(u, v, dexp_coefficients(MAX_SERIES_TERMS), None)
 
     def _dexpinv_right(self, u, v):
-        return self._series(u, v, _bernoulli_coefficients(_MAX_TERMS), None)
+        return self._series(u, v, bernoulli_coefficients(MAX_SERIES_TERMS), None)
 
     def _series(self, u, v, coefficients, n_terms):
         """``sum_k coefficients[k] ad_u^k v``: all ``n_terms`` terms, or until round-off when None."""
@@ -250,6 +250,6 @@ class LieGroup:
 
 
 @functools.lru_cache(maxsize=None)
-def _dexp_coefficients(n_terms: int) -> np.ndarray:
+def dexp_coefficients(n_terms: int) -> np.ndarray:
     """``1 / (k+1)!`` for ``k = 0 .. n_terms-1``."""
     return 1.0 / factorial(np.arange(n_terms) + 1)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._backend import asarray, namespace
-from . import _coefficients as coef
+from . import coefficients as coef
 from .base import LieGroup
 from .so2 import SO2
 

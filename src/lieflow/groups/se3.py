@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._backend import asarray, assemble, components, kernel_namespace, namespace
-from . import _coefficients as coef
+from . import coefficients as coef
 from .se2 import _RigidMotions
 from .so3 import (SO3, cross, cross_components, dot_components, exp_components,
                   hat_components, rodrigues_components)
@@ -29,7 +29,7 @@ def _q_components(rho, omega, y, a, b, c, d):
     """``Q y``, the upper-right block of ``dexp_{x,right}`` applied to ``y``, on components.
 
     ``Q = a V + b (W V + V W) + (omega . rho) (-c W + d W^2)`` with ``V = hat(rho)``,
-    ``W = hat(omega)`` and the scalars of :mod:`._coefficients` at ``t = |omega|``
+    ``W = hat(omega)`` and the scalars of :mod:`.coefficients` at ``t = |omega|``
     (scalars or arrays of the batch shape):
     ``a = (1-cos t)/t^2`` (the seed's ``-a_theta``), ``b = (t-sin t)/t^3``,
     ``c = se3_c``, ``d = se3_d``. This is the seed note's appendix G form with ERRATA 7;

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._backend import asarray, assemble, components, kernel_namespace, namespace
-from . import _coefficients as coef
+from . import coefficients as coef
 from .base import LieGroup
 from .matrix import orthogonality_defects
 
@@ -103,7 +103,7 @@ class _SO3(LieGroup):
       round-off up to and at angle pi (the naive ``acos`` formula is off by 5.6e-4 at
       ``pi - 1e-6``, REFERENCES 6.1); at exactly pi it returns one of the two answers.
 
-    The scalar coefficients come from :mod:`lieflow.groups._coefficients`.
+    The scalar coefficients come from :mod:`lieflow.groups.coefficients`.
     """
 
     name = "SO(3)"

@@ -7,10 +7,10 @@ from .embedded import embedded_methods
 from .extrinsic import ExtrinsicRK
 from .frozen import CommutatorFree, CrouchGrossman
 from .rkmk import RKMK, RKMK4Optimised
-from .tableau import BUTCHER6, EULER, RK4, TABLEAUX, ButcherTableau, _tab
+from .tableau import BUTCHER6, EULER, RK4, TABLEAUX, ButcherTableau, tableau_from_text
 
 #: Crouch-Grossman order 3 (Owren & Marthinsen 1999, Table 6.1; REFERENCES 2.1).
-CG3_TABLEAU = _tab([[], ["3/4"], ["119/216", "17/108"]], ["13/51", "-2/3", "24/17"],
+CG3_TABLEAU = tableau_from_text([[], ["3/4"], ["119/216", "17/108"]], ["13/51", "-2/3", "24/17"],
                    ["0", "3/4", "17/24"], 3, "cg3")
 
 #: Commutator-free order 4 (Celledoni, Marthinsen & Owren 2003; REFERENCES 3.1): the

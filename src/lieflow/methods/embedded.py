@@ -24,7 +24,7 @@ from .._backend import namespace
 from .base import Method, linear_combination, nonzero
 from .frozen import CommutatorFree
 from .rkmk import RKMK
-from .tableau import ButcherTableau, _check_order
+from .tableau import ButcherTableau, check_order_conditions
 
 
 def _fsal_tableau(scipy_method, name) -> ButcherTableau:
@@ -79,7 +79,7 @@ class EmbeddedRKMK(RKMK):
     def __init__(self, tableau, error_weights, error_order, dense, dense_order, name):
         super().__init__(tableau, name=name)
         self.error_weights = np.asarray(error_weights, dtype=float)
-        _check_order(name + " (embedded)", tableau.a, tableau.b - self.error_weights, error_order)
+        check_order_conditions(name + " (embedded)", tableau.a, tableau.b - self.error_weights, error_order)
         self.error_order = error_order
         self.dense_coefficients = np.asarray(dense, dtype=float)
         self.dense_order = dense_order
@@ -122,8 +122,8 @@ class EmbeddedDOP853(EmbeddedRKMK):
         tab = _fsal_tableau(DOP853, "dop853")
         RKMK.__init__(self, tab, name=name)
         self.e5, self.e3 = np.asarray(DOP853.E5), np.asarray(DOP853.E3)
-        _check_order(name + " (5th-order embedded)", tab.a, tab.b - self.e5, 5)
-        _check_order(name + " (3rd-order embedded)", tab.a, tab.b - self.e3, 3)
+        check_order_conditions(name + " (5th-order embedded)", tab.a, tab.b - self.e5, 5)
+        check_order_conditions(name + " (3rd-order embedded)", tab.a, tab.b - self.e3, 3)
         self.error_weights = self.e5
         self.error_order = 7  # the combined estimate, as in SciPy and Hairer's code
         self.dense_order = 7

@@ -20,7 +20,7 @@ from fractions import Fraction
 import numpy as np
 
 from .base import Method, linear_combination, nonzero
-from .tableau import ButcherTableau, _check_order
+from .tableau import ButcherTableau, check_order_conditions
 
 
 class CrouchGrossman(Method):
@@ -87,7 +87,7 @@ class CommutatorFree(Method):
         b = np.sum(self.final_factors, axis=0)
         if not np.allclose(a.sum(axis=1), self.c):
             raise ValueError(f"{name}: stage factors do not sum to the nodes c")
-        _check_order(name, a, b, order)
+        check_order_conditions(name, a, b, order)
         self._reuse = [self._prefix_stage(i) for i in range(s)]
         self.fevals = s
         self.exponentials = sum(len(f) - (1 if self._reuse[i] is not None else 0)

@@ -109,17 +109,19 @@ class ButcherTableau:
         object.__setattr__(self, "b", b)
         object.__setattr__(self, "c", c)
         object.__setattr__(self, "stages", s)
-        _check_order(self.name, a, b, self.order)
+        check_order_conditions(self.name, a, b, self.order)
         if self.b_hat is not None:
             b_hat = np.array(self.b_hat, dtype=float)
             b_hat.setflags(write=False)
             object.__setattr__(self, "b_hat", b_hat)
             if self.order_hat is None:
                 raise ValueError(f"{self.name}: give order_hat with b_hat")
-            _check_order(self.name + " (embedded)", a, b_hat, self.order_hat)
+            check_order_conditions(self.name + " (embedded)", a, b_hat, self.order_hat)
 
 
-def _check_order(name, a, b, order):
+def check_order_conditions(name, a, b, order):
+    """Raise ``ValueError`` unless ``(a, b)`` satisfies every rooted-tree condition up to
+    ``order`` (``b . Phi(t) = 1/gamma(t)``) and ``b`` sums to one; ``name`` labels the error."""
     if abs(b.sum() - 1.0) > _TOL:
         raise ValueError(f"{name}: weights sum to {b.sum()!r}, not 1")
     for p in range(1, order + 1):
@@ -137,7 +139,9 @@ def _f(x):
     return float(Fraction(x)) if isinstance(x, str) else float(x)
 
 
-def _tab(rows, b, c, order, name, b_hat=None, order_hat=None):
+def tableau_from_text(rows, b, c, order, name, b_hat=None, order_hat=None):
+    """A :class:`ButcherTableau` from exact fractions written as strings (``"1/6"``):
+    ``rows`` are the non-zero leading entries of each row of ``a``."""
     s = len(b)
     a = np.zeros((s, s))
     for i, row in enumerate(rows):
@@ -146,18 +150,18 @@ def _tab(rows, b, c, order, name, b_hat=None, order_hat=None):
                           None if b_hat is None else [_f(x) for x in b_hat], order_hat)
 
 
-EULER = _tab([[]], ["1"], ["0"], 1, "euler")
-HEUN = _tab([[], ["1"]], ["1/2", "1/2"], ["0", "1"], 2, "heun")
-MIDPOINT = _tab([[], ["1/2"]], ["0", "1"], ["0", "1/2"], 2, "midpoint")
-RALSTON = _tab([[], ["2/3"]], ["1/4", "3/4"], ["0", "2/3"], 2, "ralston")
-KUTTA3 = _tab([[], ["1/2"], ["-1", "2"]], ["1/6", "2/3", "1/6"], ["0", "1/2", "1"], 3, "kutta3")
-RK4 = _tab([[], ["1/2"], ["0", "1/2"], ["0", "0", "1"]], ["1/6", "1/3", "1/3", "1/6"],
+EULER = tableau_from_text([[]], ["1"], ["0"], 1, "euler")
+HEUN = tableau_from_text([[], ["1"]], ["1/2", "1/2"], ["0", "1"], 2, "heun")
+MIDPOINT = tableau_from_text([[], ["1/2"]], ["0", "1"], ["0", "1/2"], 2, "midpoint")
+RALSTON = tableau_from_text([[], ["2/3"]], ["1/4", "3/4"], ["0", "2/3"], 2, "ralston")
+KUTTA3 = tableau_from_text([[], ["1/2"], ["-1", "2"]], ["1/6", "2/3", "1/6"], ["0", "1/2", "1"], 3, "kutta3")
+RK4 = tableau_from_text([[], ["1/2"], ["0", "1/2"], ["0", "0", "1"]], ["1/6", "1/3", "1/3", "1/6"],
            ["0", "1/2", "1/2", "1"], 4, "rk4")
-RK38 = _tab([[], ["1/3"], ["-1/3", "1"], ["1", "-1", "1"]], ["1/8", "3/8", "3/8", "1/8"],
+RK38 = tableau_from_text([[], ["1/3"], ["-1/3", "1"], ["1", "-1", "1"]], ["1/8", "3/8", "3/8", "1/8"],
             ["0", "1/3", "2/3", "1"], 4, "rk38")
 #: Butcher's 7-stage method of order 6 (J. C. Butcher, "On Runge-Kutta processes of
 #: high order", J. Austral. Math. Soc. 4 (1964) 179-194).
-BUTCHER6 = _tab(
+BUTCHER6 = tableau_from_text(
     [[], ["1/3"], ["0", "2/3"], ["1/12", "1/3", "-1/12"], ["-1/16", "9/8", "-3/16", "-3/8"],
      ["0", "9/8", "-3/8", "-3/4", "1/2"], ["9/44", "-9/11", "63/44", "18/11", "0", "-16/11"]],
     ["11/120", "0", "27/40", "27/40", "-4/15", "-4/15", "11/120"],
