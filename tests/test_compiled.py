@@ -6,6 +6,7 @@ same functions run on both paths; the first test checks they trace and agree.
 """
 
 import os
+import re
 import subprocess
 import sys
 
@@ -15,13 +16,17 @@ import pytest
 jax = pytest.importorskip("jax")
 
 import lieflow as lf  # noqa: E402
-from lieflow import compiled  # noqa: E402
+import functools  # noqa: E402
+
+from lieflow import compiled, control, jax_runtime  # noqa: E402
 from lieflow.examples import example23  # noqa: E402
 from lieflow.methods import METHODS  # noqa: E402
 
 from problems import PROBLEMS  # noqa: E402
 
-compiled.setup()  # float64 on, before anything below is traced
+jax_runtime.setup()  # float64 on, before anything below is traced
+#: the compiled path of lf.solve
+solve_jax = functools.partial(lf.solve, backend="jax")
 jnp = jax.numpy
 
 ADAPTIVE = sorted(n for n, m in METHODS.items() if getattr(m, "adaptive", False))
@@ -56,7 +61,7 @@ def test_fixed_steps_agree_with_numpy(method, case):
         pytest.skip(f"{method} does not take {type(action).__name__}")
     h = t1 / 23.5  # 24 steps, the last one shortened
     ref = lf.solve(gen_np, y0, (0.0, t1), h=h, method=method, action=action)
-    sol = compiled.solve_jax(gen_jax, y0, (0.0, t1), h=h, method=method, action=action)
+    sol = solve_jax(gen_jax, y0, (0.0, t1), h=h, method=method, action=action)
     assert sol.success and ref.success, (sol.message, ref.message)
     assert sol.y.shape == ref.y.shape == (25,) + y0.shape
     np.testing.assert_array_equal(np.asarray(sol.t), ref.t)
@@ -81,7 +86,7 @@ def test_adaptive_steps_agree_with_numpy(method, case):
     kw = dict(method=method, action=action, rtol=1e-8, atol=1e-8)
     ref = lf.solve(gen_np, y0, (0.0, t1), **kw)
     # a small buffer, so that the compiled loop is refilled several times
-    sol = compiled.solve_jax(gen_jax, y0, (0.0, t1), buffer=16, **kw)
+    sol = solve_jax(gen_jax, y0, (0.0, t1), buffer=16, **kw)
     assert sol.success and ref.success, (sol.message, ref.message)
     assert (len(sol.t), sol.n_rejected, sol.nfev) == (len(ref.t), ref.n_rejected, ref.nfev)
     # the controller amplifies round-off in the step sizes a little
@@ -94,11 +99,11 @@ def test_adaptive_options_and_backward_integration():
     kw = dict(method="rkmk45", action=example23.ACTION, rtol=1e-7, atol=1e-7)
     for extra in (dict(first_step=1e-3), dict(max_step=0.05)):
         ref = lf.solve(example23.generator, example23.Y0, (2.0, -1.0), **kw, **extra)
-        sol = compiled.solve_jax(ex23_jax, example23.Y0, (2.0, -1.0), **kw, **extra)
+        sol = solve_jax(ex23_jax, example23.Y0, (2.0, -1.0), **kw, **extra)
         assert len(sol.t) == len(ref.t) and sol.nfev == ref.nfev
         np.testing.assert_allclose(np.asarray(sol.t), ref.t, rtol=0, atol=1e-7)
         np.testing.assert_allclose(np.asarray(sol.y[-1]), ref.y[-1], rtol=0, atol=1e-12)
-    sol = compiled.solve_jax(ex23_jax, example23.Y0, (0.0, 10.0), max_steps=50, **kw)
+    sol = solve_jax(ex23_jax, example23.Y0, (0.0, 10.0), max_steps=50, **kw)
     assert not sol.success and sol.status == -1 and "max_steps = 50" in sol.message
     assert len(sol.t) == sol.n_steps + 1 <= 51
 
@@ -118,7 +123,7 @@ def test_dense_output_t_eval_and_events_agree_with_numpy(method, fixed):
     t_eval = np.linspace(0.0, t1, 7)
     crossing = _event(lambda t, y: y[0, 0] - 0.6)  # y00 crosses 0.6 both ways in [0, 2]
     ref = lf.solve(gen_np, y0, (0.0, t1), t_eval=t_eval, dense_output=True, events=crossing, **kw)
-    sol = compiled.solve_jax(gen_jax, y0, (0.0, t1), t_eval=t_eval, dense_output=True,
+    sol = solve_jax(gen_jax, y0, (0.0, t1), t_eval=t_eval, dense_output=True,
                              events=crossing, buffer=8, **kw)
     assert sol.success and ref.success, (sol.message, ref.message)
     assert (sol.n_steps, sol.n_rejected, sol.nfev) == (ref.n_steps, ref.n_rejected, ref.nfev)
@@ -136,7 +141,7 @@ def test_terminal_event_and_failure_with_dense_output():
     kw = dict(method="rkmk45", action=action, rtol=1e-8, atol=1e-8)
     stop = _event(lambda t, y: y[0, 0] - 0.6, terminal=True)
     ref = lf.solve(gen_np, y0, (0.0, t1), events=stop, **kw)
-    sol = compiled.solve_jax(gen_jax, y0, (0.0, t1), events=stop, **kw)
+    sol = solve_jax(gen_jax, y0, (0.0, t1), events=stop, **kw)
     assert sol.status == ref.status == 1 and sol.message == ref.message
     assert len(sol.t) == len(ref.t) and sol.n_steps == ref.n_steps
     np.testing.assert_allclose(float(sol.t[-1]), ref.t_events[0][0], rtol=0, atol=1e-12)
@@ -145,7 +150,7 @@ def test_terminal_event_and_failure_with_dense_output():
     def gen_nan(t, y):
         return jnp.where(t >= 0.55, jnp.nan, 1.0) * jnp.array([0.0, 0.0, 1.0])
 
-    sol = compiled.solve_jax(gen_nan, np.eye(3), (0, 1), h=0.1, method="rkmk45", action=action,
+    sol = solve_jax(gen_nan, np.eye(3), (0, 1), h=0.1, method="rkmk45", action=action,
                              t_eval=[0.25, 0.45, 0.75])
     assert not sol.success and sol.status == -1 and "t = 0.5" in sol.message
     np.testing.assert_array_equal(np.asarray(sol.t), [0.25, 0.45])  # the points before it
@@ -168,27 +173,28 @@ def test_second_order_t_eval_on_jax():
 
 def test_controller_traces_to_the_numpy_values():
     # one implementation of the initial step and the PI factors serves both paths
-    from lieflow.solve import _growth, _initial_step, _shrink, prepare
+    from lieflow.problem import define
 
-    y0, system, m = prepare(ex23_jax, example23.Y0, example23.ACTION, "rkmk45", "exp", True, 1e-10)
+    problem = define(ex23_jax, example23.Y0, (0.0, 10.0), method="rkmk45", action=example23.ACTION)
+    y0, system, m = problem.y0, problem.system(), problem.method
     f0 = system.f(0.0, y0)
-    ref = _initial_step(system, m, 0.0, y0, f0, 10.0, 1e-7, 1e-7, np.inf)
-    jsys = compiled.JaxSystem(ex23_jax, example23.ACTION)
-    got = jax.jit(lambda y, f, t1: _initial_step(jsys, m, 0.0, y, f, t1, 1e-7, 1e-7, np.inf))(
+    ref = control.initial_step(system, m, 0.0, y0, f0, 10.0, 1e-7, 1e-7, np.inf)
+    jsys = jax_runtime.JaxSystem(ex23_jax, example23.ACTION)
+    got = jax.jit(lambda y, f, t1: control.initial_step(jsys, m, 0.0, y, f, t1, 1e-7, 1e-7, np.inf))(
         y0, f0, 10.0)
     assert float(got) == pytest.approx(ref, rel=1e-13)
-    factors = jax.jit(lambda e, p, r: (_growth(e, p, 5, r), _shrink(e + 1.0, 5)))
+    factors = jax.jit(lambda e, p, r: (control.growth(e, p, 5, r), control.shrink(e + 1.0, 5)))
     for err, prev, rejected in ((0.25, 0.5, False), (1e-30, 1.0, True), (0.7, 1e-4, False)):
         g, s_ = factors(err, prev, rejected)
-        assert float(g) == pytest.approx(_growth(err, prev, 5, rejected), rel=1e-15)
-        assert float(s_) == pytest.approx(_shrink(err + 1.0, 5), rel=1e-15)
+        assert float(g) == pytest.approx(control.growth(err, prev, 5, rejected), rel=1e-15)
+        assert float(s_) == pytest.approx(control.shrink(err + 1.0, 5), rel=1e-15)
 
 
 def test_agreement_over_many_steps():
     # 10^4 steps of Example 23: round-off differences stay far below 1e-12
     ref = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), h=1e-3, method="rkmk4_opt",
                    action=example23.ACTION)
-    sol = compiled.solve_jax(ex23_jax, example23.Y0, (0.0, 10.0), h=1e-3, method="rkmk4_opt",
+    sol = solve_jax(ex23_jax, example23.Y0, (0.0, 10.0), h=1e-3, method="rkmk4_opt",
                              action=example23.ACTION)
     np.testing.assert_allclose(np.asarray(sol.y[-1]), ref.y[-1], rtol=0, atol=1e-12)
 
@@ -205,7 +211,7 @@ def test_numpy_generator_is_a_clear_type_error():
     with pytest.raises(TypeError, match="not traceable by JAX.*jax.numpy"):
         compiled.integrate(numpy_only, example23.Y0, 0.0, 1.0, 10, action=example23.ACTION)
     with pytest.raises(TypeError, match="jnp.where"):
-        compiled.solve_jax(lambda t, y: jnp.zeros(3) if t > 0.5 else jnp.ones(3), np.eye(3),
+        solve_jax(lambda t, y: jnp.zeros(3) if t > 0.5 else jnp.ones(3), np.eye(3),
                            (0, 1), h=0.1, action=example23.ACTION)
 
 
@@ -222,34 +228,34 @@ def test_bad_input():
     with pytest.raises(ValueError, match="unknown method"):
         compiled.integrate(ex23_jax, np.eye(3), 0.0, 1.0, 5, method="rkmk5", action=action)
     with pytest.raises(ValueError, match="not an element"):
-        compiled.solve_jax(ex23_jax, 1.05 * np.eye(3), (0, 1), h=0.1, action=action)
+        solve_jax(ex23_jax, 1.05 * np.eye(3), (0, 1), h=0.1, action=action)
     with pytest.raises(ValueError, match="error estimate"):
-        compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), action=action)
+        solve_jax(ex23_jax, np.eye(3), (0, 1), action=action)
     with pytest.raises(ValueError, match="continuous extension"):
-        compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), h=0.1, action=action, t_eval=[0.5])
+        solve_jax(ex23_jax, np.eye(3), (0, 1), h=0.1, action=action, t_eval=[0.5])
     with pytest.raises(ValueError, match="t_eval must lie within"):
-        compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), method="rkmk45", action=action,
+        solve_jax(ex23_jax, np.eye(3), (0, 1), method="rkmk45", action=action,
                            t_eval=[2.0])
     with pytest.raises(ValueError, match="step h"):
-        compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), h=-0.1, action=action)
+        solve_jax(ex23_jax, np.eye(3), (0, 1), h=-0.1, action=action)
 
 
 def test_nan_generator_stops_and_keeps_the_steps_before():
     def gen(t, y):
         return jnp.where(t >= 0.55, jnp.nan, 1.0) * jnp.array([0.0, 0.0, 1.0])
 
-    sol = compiled.solve_jax(gen, np.eye(3), (0, 1), h=0.1, action=example23.ACTION)
+    sol = solve_jax(gen, np.eye(3), (0, 1), h=0.1, action=example23.ACTION)
     assert not sol.success and sol.status == -1 and "NaN" in sol.message
     assert "t = 0.5" in sol.message
     np.testing.assert_allclose(np.asarray(sol.t), np.arange(6) * 0.1, atol=1e-15)
     np.testing.assert_allclose(np.asarray(sol.y[-1]), lf.SO3.exp(np.array([0, 0, 0.5])), atol=1e-15)
-    adaptive = compiled.solve_jax(gen, np.eye(3), (0, 1), method="rkmk45", action=example23.ACTION)
+    adaptive = solve_jax(gen, np.eye(3), (0, 1), method="rkmk45", action=example23.ACTION)
     assert not adaptive.success and "NaN" in adaptive.message
     assert np.all(np.asarray(adaptive.t) < 0.55) and np.isfinite(np.asarray(adaptive.y)).all()
 
 
 def test_t0_equals_t1():
-    sol = compiled.solve_jax(ex23_jax, example23.Y0, (1.0, 1.0), h=0.1, action=example23.ACTION)
+    sol = solve_jax(ex23_jax, example23.Y0, (1.0, 1.0), h=0.1, action=example23.ACTION)
     assert sol.success and sol.y.shape == (1, 3, 3)
 
 
@@ -309,21 +315,21 @@ def test_vmap_over_parameters_and_vectors():
 
 def test_solvers_compile_with_the_cpu_options():
     # the solvers' functions get XLA's loop emitters on the CPU (a speed choice, same math)
-    f = compiled.jit(lambda x: jnp.sin(x) * 2.0)
+    f = jax_runtime.jit(lambda x: jnp.sin(x) * 2.0)
     np.testing.assert_allclose(np.asarray(f(jnp.arange(3.0))), 2.0 * np.sin(np.arange(3.0)),
                                rtol=1e-15)
     if jax.default_backend() == "cpu":
-        assert compiled._compiler_options == [compiled._CPU_OPTIONS]
+        assert jax_runtime._compiler_options == [jax_runtime.CPU_OPTIONS]
     # integrate's function may run inside a user's jit, where JAX refuses compiler options
     inner = jax.jit(lambda R: compiled.integrate(ex23_jax, R, 0.0, 1.0, 4, action=example23.ACTION))
     assert np.isfinite(np.asarray(inner(example23.Y0))).all()
 
 
 def test_compiled_function_is_reused():
-    compiled._CACHE.clear()
+    jax_runtime._CACHE.clear()
     for _ in range(3):  # a new LeftAction each time, as users write it
         compiled.integrate(ex23_jax, example23.Y0, 0.0, 1.0, 7, action=lf.LeftAction(lf.SO3))
-    assert len(compiled._CACHE) == 1
+    assert len(jax_runtime._CACHE) == 1
 
 
 # --- second-order systems on TG -----------------------------------------------------
@@ -545,3 +551,29 @@ def test_public_api():
     assert type(auto.y).__module__.startswith("jax")
     with pytest.raises(ValueError, match="backend"):
         lf.solve(ex23_jax, example23.Y0, (0.0, 1.0), h=0.1, action=example23.ACTION, backend="torch")
+
+
+@pytest.mark.parametrize("case", ["nan_fixed", "nan_adaptive", "max_steps", "underflow"])
+def test_failures_read_the_same_on_both_backends(case):
+    # one outcome table and one state machine: the same outcome, message (with the time),
+    # kept steps and counts on both paths
+    def gen_nan(t, y):
+        return jnp.where(t >= 0.55, jnp.nan, 1.0) * jnp.array([0.0, 0.0, 1.0])
+
+    action = example23.ACTION
+    run = {"nan_fixed": (gen_nan, np.eye(3), (0.0, 1.0), dict(h=0.1)),
+           "nan_adaptive": (gen_nan, np.eye(3), (0.0, 1.0), dict(method="rkmk45")),
+           "max_steps": (ex23_jax, example23.Y0, (0.0, 10.0), dict(method="rkmk45", max_steps=7)),
+           "underflow": (ex23_jax, np.eye(3), (1e10, 1e10 + 1.0),
+                         dict(method="cf43", first_step=1e-7))}[case]
+    generator, y0, span, kw = run
+    ref = lf.solve(generator, y0, span, action=action, **kw)
+    sol = solve_jax(generator, y0, span, action=action, **kw)
+    assert not ref.success and sol.outcome is ref.outcome
+    # the same words; the times agree to the controller's round-off (1e-11, as above)
+    times = r"t = ([-0-9.e+]+)"
+    assert re.sub(times, "t = T", sol.message) == re.sub(times, "t = T", ref.message)
+    np.testing.assert_allclose([float(x) for x in re.findall(times, sol.message)],
+                               [float(x) for x in re.findall(times, ref.message)], rtol=1e-11)
+    assert sol.n_steps == ref.n_steps and sol.n_rejected == ref.n_rejected
+    np.testing.assert_allclose(np.asarray(sol.t), ref.t, rtol=0, atol=1e-12)

@@ -125,7 +125,7 @@ def test_numpy_ensemble_failure_keeps_the_steps_before():
 def test_import_lieflow_does_not_import_jax():
     code = ("import sys, numpy as np, lieflow as lf\n"
             "from lieflow.ensemble import solve_ensemble\n"
-            "from lieflow import compiled\n"
+            "from lieflow import compiled, jax_runtime\n"
             "R = lf.SO3.exp(np.zeros((2, 3)))\n"
             "e = solve_ensemble(lambda t, y: np.ones((2, 3)), R, (0, 1), h=0.5, action=lf.SO3)\n"
             "assert e.success\n"
@@ -141,9 +141,9 @@ def test_import_lieflow_does_not_import_jax():
 @pytest.fixture(scope="module")
 def jax():
     jax = pytest.importorskip("jax")
-    from lieflow import compiled
+    from lieflow import jax_runtime
 
-    compiled.setup()
+    jax_runtime.setup()
     return jax
 
 
@@ -223,7 +223,7 @@ def test_jax_ensemble_split_over_two_cpu_devices():
     pytest.importorskip("jax")
     code = (
         "import numpy as np, jax, lieflow as lf\n"
-        "from lieflow import compiled; compiled.setup()\n"
+        "from lieflow import jax_runtime; jax_runtime.setup()\n"
         "from lieflow.ensemble import solve_ensemble\n"
         "from test_ensemble import ex23_batched\n"
         "assert len(jax.devices()) == 2\n"

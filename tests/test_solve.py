@@ -5,6 +5,7 @@ import pytest
 
 import lieflow as lf
 from lieflow.examples import example23
+from lieflow.methods import METHODS
 
 SO3 = lf.SO3
 ACTION = lf.LeftAction(SO3)
@@ -190,10 +191,12 @@ def test_initial_step_is_hairers_heuristic(method, tol):
     # 0.05-0.12% here), while a wrong exponent or factor moves h by far more than 0.5%
     from scipy.integrate._ivp.common import select_initial_step
 
-    from lieflow.solve import _initial_step, prepare
+    from lieflow.control import initial_step
+    from lieflow.problem import define
 
-    y0, system, m = prepare(example23.generator, example23.Y0, ACTION, method, "exp", True, 1e-10)
-    h = _initial_step(system, m, 0.0, y0, system.f(0.0, y0), 10.0, tol, tol, np.inf)
+    problem = define(example23.generator, example23.Y0, (0.0, 10.0), method=method, action=ACTION)
+    y0, system, m = problem.y0, problem.system(), problem.method
+    h = initial_step(system, m, 0.0, y0, system.f(0.0, y0), 10.0, tol, tol, np.inf)
 
     def embedded(t, z):
         y = z.reshape(3, 3)
@@ -204,12 +207,14 @@ def test_initial_step_is_hairers_heuristic(method, tol):
                                    m.error_order, tol, tol)
     assert h == pytest.approx(expected, rel=5e-3)
     # bounded by max_step and by the interval
-    assert _initial_step(system, m, 0.0, y0, system.f(0.0, y0), 10.0, tol, tol, 1e-5) == 1e-5
-    assert _initial_step(system, m, 0.0, y0, system.f(0.0, y0), 1e-7, tol, tol, np.inf) <= 1e-5
+    assert initial_step(system, m, 0.0, y0, system.f(0.0, y0), 10.0, tol, tol, 1e-5) == 1e-5
+    assert initial_step(system, m, 0.0, y0, system.f(0.0, y0), 1e-7, tol, tol, np.inf) <= 1e-5
 
 
 def test_controller_factors():
-    from lieflow.solve import MAX_FACTOR, MIN_FACTOR, SAFETY, _growth, _shrink
+    from lieflow.control import MAX_FACTOR, MIN_FACTOR, SAFETY
+    from lieflow.control import growth as _growth
+    from lieflow.control import shrink as _shrink
 
     k = 5  # an order-4 error estimate
     # Gustafsson's PI form: SAFETY err^(-0.7/k) err_prev^(0.4/k)
@@ -220,3 +225,91 @@ def test_controller_factors():
     assert _growth(0.5, 1.0, k, True) == pytest.approx(0.9 * 0.5 ** -0.14, rel=1e-15)
     assert _shrink(2.0, k) == pytest.approx(0.9 * 2.0 ** -0.2, rel=1e-15)
     assert _shrink(1e12, k) == MIN_FACTOR
+
+
+# --- the method contract, over the registry -------------------------------------------
+
+
+@pytest.mark.parametrize("name", sorted(METHODS))
+def test_nfev_is_what_the_method_declares(name):
+    # every evaluation is counted by System.f; the declared per-step count must match it:
+    # steps * fevals, plus the one evaluation that starts a first-same-as-last method
+    method = METHODS[name]
+    sol = lf.solve(example23.generator, example23.Y0, (0.0, 1.0), h=0.1, method=name,
+                   action=ACTION)
+    assert sol.success and sol.n_steps == 10
+    assert sol.nfev == 10 * method.fevals + int(method.fsal)
+
+
+def test_capabilities_are_consistent_over_the_registry():
+    for name, m in METHODS.items():
+        assert m.adaptive == (m.error_order is not None), name
+        if m.adaptive:  # the drivers pass f0 to every embedded method's step
+            assert m.fsal and m.dense_order is not None, name
+        assert isinstance(m.fevals, int) and m.fevals >= 1, name
+
+
+def test_a_subclass_of_an_action_is_accepted():
+    class BodyRates(lf.RightAction):
+        """A user's own name for the body-frame action."""
+
+    sol = lf.solve(example23.generator, example23.Y0, (0.0, 1.0), h=0.1, method="cf4",
+                   action=BodyRates(SO3))
+    ref = lf.solve(example23.generator, example23.Y0, (0.0, 1.0), h=0.1, method="cf4",
+                   action=lf.RightAction(SO3))
+    np.testing.assert_array_equal(sol.y, ref.y)  # the same arithmetic, bit for bit
+
+
+def test_step_returns_one_result_type():
+    from lieflow.methods import StepResult
+    from lieflow.problem import define
+
+    system = define(example23.generator, example23.Y0, (0.0, 1.0), h=0.1,
+                               action=ACTION).system()
+    for name, m in METHODS.items():
+        f0 = system.f(0.0, example23.Y0)
+        r = m.step(system, 0.0, example23.Y0, 0.1, f0)
+        assert isinstance(r, StepResult), name
+        assert (r.error is not None) == m.adaptive and (r.f_new is not None) == m.fsal, name
+        # f0 replaces the first stage's evaluation: the same point either way
+        np.testing.assert_array_equal(r.y, m.step(system, 0.0, example23.Y0, 0.1).y)
+
+
+# --- outcomes and results ---------------------------------------------------------------
+
+
+def test_every_failure_has_a_message_with_the_time():
+    from lieflow.outcomes import Outcome
+
+    facts = dict(t=0.25, t_end=0.5, h=1e-17, max_steps=7, who="generator", error="E: x",
+                 shape=(4,), group="SO(3)", expected=(3,), count=1, n=2, index=0,
+                 when="at t = 0.25", reason="t = 0.25")
+    for outcome in Outcome:
+        if outcome is Outcome.RUNNING:
+            continue
+        text = outcome.message(**facts)
+        assert text.startswith("step failed: ") == (outcome.status == -1), outcome
+        if outcome.status == -1:
+            assert "0.25" in text, outcome
+
+
+def test_results_are_built_once():
+    import dataclasses
+
+    sol = lf.solve(spin, np.eye(3), (0.0, 1.0), h=0.5, action=ACTION)
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        sol.message = "changed"
+    assert sol.outcome is lf.Outcome.COMPLETED and sol.success and sol.status == 0
+
+
+def test_max_steps_and_underflow_name_the_time():
+    sol = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), method="rkmk45",
+                   action=ACTION, max_steps=5)
+    assert sol.outcome is lf.Outcome.MAX_STEPS and not sol.success
+    assert f"t = {float(sol.t[-1])!r}" in sol.message and "max_steps = 5" in sol.message
+
+    # at t = 1e10 floats are 1.9e-6 apart: a step of 1e-7 cannot be taken
+    sol = lf.solve(spin, np.eye(3), (1e10, 1e10 + 1.0), method="rkmk45", action=ACTION,
+                   first_step=1e-7)
+    assert sol.outcome is lf.Outcome.STEP_UNDERFLOW and sol.n_steps == 0
+    assert "step size 1e-07" in sol.message and "t = 10000000000.0" in sol.message

@@ -1,6 +1,6 @@
 """lieflow: intrinsic ODE solvers on Lie groups and homogeneous spaces.
 
-``import lieflow as lf``; see DESIGN.md for the layers and README.md for a tour.
+``import lieflow as lf``; see ARCHITECTURE.md for the layers and README.md for a tour.
 """
 
 from .actions import ConjugationAction, LeftAction, RightAction
@@ -10,9 +10,11 @@ from .groups import (GL, SE2, SE3, SL, SO, SO2, SO3, DirectProduct, LieGroup, Ma
 from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, ExtrinsicRK, Method,
                       RKMK4Optimised, get_method, methods)
 from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
-from .solve import Solution, solve
+from .outcomes import Outcome
+from .result import EnsembleSolution, Solution
+from .solve import solve
 from .compiled import integrate  # JAX is imported on the first call only
-from .ensemble import EnsembleSolution, solve_ensemble
+from .ensemble import solve_ensemble
 
 __version__ = "0.1.0"
 
@@ -22,5 +24,5 @@ __all__ = [
     "CayleyCoordinates", "ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman",
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
-    "integrate", "solve_ensemble", "EnsembleSolution",
+    "integrate", "solve_ensemble", "EnsembleSolution", "Outcome",
 ]

@@ -11,52 +11,16 @@ This module imports JAX only when ``backend="jax"`` is asked for.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from .actions import as_action
-from .coordinates import get_coordinates
-from .methods import GeneratorError, System, get_method
-from .solve import _check_span, _check_step, step_times
-
-BACKENDS = ("numpy", "jax")
-
-
-@dataclass
-class EnsembleSolution:
-    """Result of :func:`solve_ensemble`.
-
-    Attributes
-    ----------
-    t : (K,) array
-        Times of the stored states: every step (``save="all"``) or ``(t0, t_end)``
-        (``save="final"``).
-    y : (K, N, *point_shape) array
-        States, time first, then trajectories.
-    nfev : int
-        Generator evaluations per trajectory.
-    success : bool
-    status : int
-        0 reached ``t1``; -1 failed (a trajectory became NaN/inf, or the generator
-        raised): the steps before the failing one are kept.
-    message : str
-    method, backend : str
-    """
-
-    t: object
-    y: object
-    nfev: int
-    success: bool
-    status: int
-    message: str
-    method: str = ""
-    backend: str = "numpy"
-
-    def __repr__(self):
-        return (f"EnsembleSolution(method={self.method!r}, backend={self.backend!r}, "
-                f"trajectories={self.y.shape[1]}, stored={len(self.t)}, success={self.success}, "
-                f"message={self.message!r})")
+from . import jax_runtime as rt
+from .compiled import march
+from .grid import time_grid
+from .methods import GeneratorError, System
+from .outcomes import Outcome
+from .problem import bind
+from .result import EnsembleSolution
+from .validation import check_callable, check_span, resolve_backend
 
 
 def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
@@ -92,7 +56,8 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         ``jax.vmap``'s ``in_axes``, and the generator sees one trajectory's parameters; on
         the NumPy backend it gets ``args`` as given (batched leaves whole), alongside the
         whole batch of points.
-    backend : {"numpy", "jax"}
+    backend : {"numpy", "jax", None}
+        None picks JAX when ``y0s`` is a JAX array (:func:`lieflow.validation.resolve_backend`).
     save : {"all", "final"}
         Store every step, or only the initial and final states (``10^5`` trajectories of
         SO(3) over 1000 steps would need 7 GB stored in full).
@@ -109,9 +74,8 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     block : int
         JAX with ``save="final"``: each device integrates its trajectories in blocks of
         this many (all steps of one block, then the next), which keeps a block's arrays
-        in cache. On a 2-core x86-64 CPU (Example 23, rkmk4) 64 per device was fastest,
-        5-15% ahead of 128-512 and 20-25% ahead of one batch of 10^4. On a GPU pass a
-        large value (e.g. ``block=N``) to keep the whole batch in flight.
+        in cache (the default was the fastest measured on a CPU: ``benchmarks/README.md``).
+        On a GPU pass a large value (e.g. ``block=N``) to keep the whole batch in flight.
 
     Returns
     -------
@@ -119,181 +83,152 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         ``y.shape == (len(t), N) + point_shape``; NumPy arrays, or JAX arrays on the JAX
         backend. ``nfev`` counts evaluations per trajectory.
     """
-    if backend not in BACKENDS:
-        raise ValueError(f"backend must be one of {BACKENDS}; got {backend!r}")
+    backend = resolve_backend(backend, y0s)
     if save not in ("all", "final"):
         raise ValueError(f"save must be 'all' or 'final'; got {save!r}")
-    if not callable(generator):
-        raise TypeError(f"generator must be callable as generator(t, y); got {generator!r}")
-    if action is None:
-        raise ValueError("give the action, e.g. action=lf.LeftAction(lf.SO3) for y' = hat(xi) y")
-    action = as_action(action)
-    method = get_method(method)
-    coords = get_coordinates(coordinates, action.group)
-    t0, t1 = _check_span(t_span)
-    if (h is None) == (n_steps is None):
-        raise ValueError("give exactly one of h (fixed step) and n_steps (number of equal steps); "
-                         "ensembles run at fixed steps")
-    if h is not None:
-        t = step_times(t0, t1, _check_step(h))
-    else:
-        if isinstance(n_steps, bool) or not isinstance(n_steps, (int, np.integer)) or n_steps < 1:
-            raise ValueError(f"n_steps must be a positive int; got {n_steps!r}")
-        t = t0 + (t1 - t0) / int(n_steps) * np.arange(int(n_steps) + 1)
-        t[-1] = t1
-    if t0 == t1:
-        t = np.array([t0])
-
+    check_callable(generator, "generator", "generator(t, y)")
+    t0, t1 = check_span(t_span)
+    try:
+        t = time_grid(t0, t1, h, n_steps)
+    except ValueError as err:
+        raise ValueError(f"{err}; ensembles run at fixed steps") from None
     y0_np = np.array(y0s, dtype=float)
     if y0_np.ndim < 2:
         raise ValueError(f"y0s must have a leading trajectory axis, (N, *point_shape); got shape "
                          f"{y0_np.shape}")
-    n = y0_np.shape[0]
-    if n == 0:
+    if y0_np.shape[0] == 0:
         raise ValueError("y0s holds no trajectories (leading axis of length 0)")
+    action, method, coords = bind(action, method, coordinates, batch_shape=y0_np.shape[:1])
     kind = action.point_kind(y0_np[0])
     if check:
-        if not np.all(np.isfinite(y0_np)):
-            raise ValueError("y0s contains NaN or inf")
-        if kind == "element":
-            for label, value in action.defects(y0_np).items():
-                per = np.reshape(value, (n, -1)).max(axis=1)
-                if per.max() > tol:
-                    bad = int(np.argmax(per))
-                    raise ValueError(f"y0s[{bad}] is not an element of {action.group.name}: {label} "
-                                     f"= {per[bad]:.3g} > tol = {tol:g}; project it onto the group "
-                                     "first, or pass check=False")
-    system = System(None, action, coords, batch_shape=(n,), kind=kind)
-    method.validate(system)
-
+        _check_points(action, kind, y0_np, tol)
     if backend == "jax":
         return _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_axis,
                              save, unroll, devices, block)
-    return _ensemble_numpy(generator, y0_np, t, method, action, coords, kind, args, args_axis, save)
+    return _ensemble_numpy(generator, y0_np, t, method, action, coords, kind, args, save)
 
 
-def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, args_axis, save):
+def _check_points(action, kind, y0s, tol):
+    """Every initial value finite and, for group elements, on the group to ``tol``."""
+    if not np.all(np.isfinite(y0s)):
+        raise ValueError("y0s contains NaN or inf")
+    if kind != "element":
+        return
+    n = y0s.shape[0]
+    for label, value in action.defects(y0s).items():
+        per = np.reshape(value, (n, -1)).max(axis=1)
+        if per.max() > tol:
+            bad = int(np.argmax(per))
+            raise ValueError(f"y0s[{bad}] is not an element of {action.group.name}: {label} "
+                             f"= {per[bad]:.3g} > tol = {tol:g}; project it onto the group "
+                             "first, or pass check=False")
+
+
+def _ended(t, y, nfev, method, backend, outcome=Outcome.COMPLETED, **facts):
+    """The :class:`~lieflow.result.EnsembleSolution` of one run."""
+    return EnsembleSolution(t=t, y=y, nfev=nfev, outcome=outcome,
+                            message=outcome.message(**facts), method=method.name, backend=backend)
+
+
+def _nonfinite(finite, when):
+    """The facts of :data:`~lieflow.outcomes.Outcome.TRAJECTORIES_NONFINITE` from the
+    per-trajectory mask ``finite`` (``(N,)``)."""
+    bad = np.flatnonzero(~finite)
+    return dict(count=bad.size, n=finite.size, index=int(bad[0]), when=when)
+
+
+def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, save):
+    """The whole batch as one array through the NumPy steps (the generator sees it all)."""
     n = y0.shape[0]
-    if args is None:
-        gen = generator
-    else:  # the whole batch of parameters goes to the generator with the whole batch of points
-        def gen(tt, y):
-            return generator(tt, y, args)
-    system = System(gen, action, coords, batch_shape=(n,), kind=kind)
-    fsal = bool(getattr(method, "adaptive", False))
-    ys = [y0]
-    y, f0 = y0, None
-    done = 0  # completed steps
-    status, message = 0, "reached the end of the interval"
+    system = System(generator, action, coords, batch_shape=(n,), kind=kind, args=args)
+    ys, y, f0, done = [y0], y0, None, 0  # done: completed steps
+    outcome, facts = Outcome.NOTHING_TO_DO if len(t) == 1 else Outcome.COMPLETED, {}
     for k in range(len(t) - 1):
-        hk = t[k + 1] - t[k]
         try:
-            if fsal:
-                y_new, _, stats = method.step(system, t[k], y, hk, f0)
-                f0 = stats["f_new"]
-            else:
-                y_new = method.step(system, t[k], y, hk)[0]
+            result = method.step(system, t[k], y, t[k + 1] - t[k], f0)
         except GeneratorError as err:
-            status, message = -1, f"step failed: {err}"
+            outcome, facts = err.outcome, err.facts
             break
-        finite = np.isfinite(y_new.reshape(n, -1)).all(axis=1)
+        finite = np.isfinite(result.y.reshape(n, -1)).all(axis=1)
         if not finite.all():
-            bad = np.flatnonzero(~finite)
-            status, message = -1, _nonfinite_message(bad, n, f"in the step from t = "
-                                                     f"{float(t[k])!r} to {float(t[k + 1])!r}")
+            outcome = Outcome.TRAJECTORIES_NONFINITE
+            facts = _nonfinite(finite, f"in the step from t = {float(t[k])!r} to {float(t[k + 1])!r}")
             break
-        y, done = y_new, k + 1
+        y, f0, done = result.y, result.f_new, k + 1
         if save == "all":
             ys.append(y)
     if save == "all" or len(t) == 1:
         tt, yy = t[: done + 1], np.stack(ys)
     else:
         tt, yy = np.array([t[0], t[done]]), np.stack([y0, y])
-    return EnsembleSolution(tt, yy, system.nfev, status == 0, status, message, method.name,
-                            "numpy")
+    return _ended(tt, yy, system.nfev, method, "numpy", outcome, **facts)
 
 
 def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_axis, save, unroll,
                   devices, block):
-    from . import compiled
-
-    jax = compiled._jax()
+    """The trajectories vmapped and compiled, split over ``devices``, in blocks (``save="final"``)."""
+    jax = rt.load()
     jnp = jax.numpy
-    y0 = compiled._float_array(y0s)
-    n = y0.shape[0]
-    t_j = jnp.asarray(t)
+    y0 = rt.float_array(y0s)
+    n, t_j = y0.shape[0], jnp.asarray(t)
     if len(t) == 1:
-        return EnsembleSolution(t_j, y0[None], 0, True, 0, "t0 == t1: nothing to do",
-                                method.name, "jax")
+        return _ended(t_j, y0[None], 0, method, "jax", Outcome.NOTHING_TO_DO)
     args_key, batched, shared = _split_args(jax, args, args_axis if args is not None else None, n)
     collect = save == "all"
     devices = list(jax.local_devices() if devices is None else devices)
+    y0_run, batched, shared = _layout(jax, y0, batched, shared, devices, collect, block)
+    run = rt.cached(_compiled_ensemble, generator, method, action, coords, kind, args_key,
+                    int(unroll), collect)
+    out = run(y0_run, t_j, batched, shared)
+    nfev = method.fevals * (len(t) - 1) + int(method.fsal)
+    if collect:
+        return _collected(jnp.concatenate([y0[None], out[:, :n]]), t, nfev, method)
+    out = out.reshape((-1,) + y0.shape[1:])[:n]
+    finite = np.asarray(jnp.isfinite(out.reshape(n, -1)).all(axis=1))
+    ends, ys = jnp.asarray([t[0], t[-1]]), jnp.stack([y0, out])
+    if finite.all():
+        return _ended(ends, ys, nfev, method, "jax")
+    return _ended(ends, ys, nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE,
+                  **_nonfinite(finite, f"before t = {float(t[-1])!r} (save='all' locates the step)"))
+
+
+def _collected(ys, t, nfev, method):
+    """The result of a ``save="all"`` JAX run, ``ys`` ``(K, N, ...)``, cut before the first
+    step in which a trajectory left the finite numbers."""
+    jnp = rt.load().numpy
+    finite = np.asarray(jnp.isfinite(ys.reshape(ys.shape[0], ys.shape[1], -1)).all(axis=2))
+    ok = finite.all(axis=1)
+    t_j = jnp.asarray(t)
+    if ok.all():
+        return _ended(t_j, ys, nfev, method, "jax")
+    k = int(np.argmin(ok))
+    facts = _nonfinite(finite[k], f"in the step from t = {float(t[k - 1])!r} to {float(t[k])!r}")
+    return _ended(t_j[:k], ys[:k], nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE, **facts)
+
+
+def _layout(jax, y0, batched, shared, devices, collect, block):
+    """The initial values and batched parameters padded, split into blocks of ``block``
+    per device (``save="final"``; with ``collect`` one batch), and placed on ``devices``."""
+    n = y0.shape[0]
     k = len(devices) if n >= len(devices) else 1
     if collect:  # states are stored per step: the trajectories stay one batch
         size = -(-n // k) * k
     else:  # blocks of `block` trajectories per device, each kept in cache over all the steps
-        per_device = min(max(int(block), 1), -(-n // k))
-        size = per_device * k
+        size = min(max(int(block), 1), -(-n // k)) * k
     n_pad = -(-n // size) * size
     y0_run, batched = _pad([y0], n_pad)[0], _pad(batched, n_pad)
     if not collect:
         y0_run = y0_run.reshape((n_pad // size, size) + y0.shape[1:])
         batched = [b.reshape((n_pad // size, size) + b.shape[1:]) for b in batched]
-    if k > 1:
-        from jax.sharding import Mesh, NamedSharding, PartitionSpec
+    if k == 1:
+        return jax.device_put(y0_run, devices[0]), batched, shared
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
-        mesh = Mesh(np.array(devices[:k]), ("trajectories",))
-        split = NamedSharding(mesh, PartitionSpec(*([] if collect else [None]), "trajectories"))
-        y0_run = jax.device_put(y0_run, split)
-        batched = [jax.device_put(b, split) for b in batched]
-        shared = [jax.device_put(x, NamedSharding(mesh, PartitionSpec())) for x in shared]
-    else:
-        y0_run = jax.device_put(y0_run, devices[0])
-    run = compiled._cached(_compiled_ensemble, generator, method, action, coords, kind, args_key,
-                           int(unroll), collect)
-    out = run(y0_run, t_j, batched, shared)
-    if collect:
-        out = out[:, :n]
-    else:
-        out = out.reshape((n_pad,) + y0.shape[1:])[:n]
-
-    def one_system():
-        one = [b[0] for b in _split_args(jax, args, args_axis, n)[1]] if args_key else []
-        return compiled.JaxSystem(generator, action, coords, kind=kind,
-                                  args=_merge(jax, args_key, one, shared))
-
-    per_step = compiled._trace_fevals(method, one_system, y0[0])
-    nfev = per_step * (len(t) - 1) + (1 if compiled._fsal(method) else 0)
-    if collect:
-        ys = jnp.concatenate([y0[None], out])
-        finite = np.asarray(jnp.isfinite(ys.reshape(ys.shape[0], ys.shape[1], -1)).all(axis=2))
-        ok = finite.all(axis=1)
-        if ok.all():
-            return EnsembleSolution(t_j, ys, nfev, True, 0, "reached the end of the interval",
-                                    method.name, "jax")
-        first = int(np.argmin(ok))
-        bad = np.flatnonzero(~finite[first])
-        message = _nonfinite_message(bad, n, f"in the step from t = {float(t[first - 1])!r} "
-                                             f"to {float(t[first])!r}")
-        return EnsembleSolution(t_j[:first], ys[:first], nfev, False, -1, message, method.name,
-                                "jax")
-    ys = jnp.stack([y0, out])
-    finite = np.asarray(jnp.isfinite(out.reshape(n, -1)).all(axis=1))
-    t_ends = jnp.asarray([t[0], t[-1]])
-    if finite.all():
-        return EnsembleSolution(t_ends, ys, nfev, True, 0, "reached the end of the interval",
-                                method.name, "jax")
-    bad = np.flatnonzero(~finite)
-    message = _nonfinite_message(bad, n, f"before t = {float(t[-1])!r} (save='all' locates "
-                                         "the step)")
-    return EnsembleSolution(t_ends, ys, nfev, False, -1, message, method.name, "jax")
-
-
-def _nonfinite_message(bad, n, when):
-    """The failure message for the trajectories ``bad`` (indices) of ``n`` that left the
-    finite numbers ``when``."""
-    return (f"step failed: {bad.size} of {n} trajectories (first: index {int(bad[0])}) became "
-            f"NaN or inf {when}")
+    mesh = Mesh(np.array(devices[:k]), ("trajectories",))
+    split = NamedSharding(mesh, PartitionSpec(*([] if collect else [None]), "trajectories"))
+    whole = NamedSharding(mesh, PartitionSpec())
+    return (jax.device_put(y0_run, split), [jax.device_put(b, split) for b in batched],
+            [jax.device_put(x, whole) for x in shared])
 
 
 def _split_args(jax, args, axis, n):
@@ -326,12 +261,11 @@ def _split_args(jax, args, axis, n):
     return (tree, tuple(ax is not None for ax in axes)), batched, shared
 
 
-def _merge(jax, key, batched, shared):
-    """The pytree of :func:`_split_args` back from its leaves (``_NO_ARGS`` without args)."""
-    from . import compiled
 
+def _merge(jax, key, batched, shared):
+    """The pytree of :func:`_split_args` back from its leaves (None without args)."""
     if key is None:
-        return compiled._NO_ARGS
+        return None
     tree, mask = key
     b, s = iter(batched), iter(shared)
     return jax.tree_util.tree_unflatten(tree, [next(b) if m else next(s) for m in mask])
@@ -339,48 +273,31 @@ def _merge(jax, key, batched, shared):
 
 def _pad(arrays, n_pad):
     """Each array (trajectories first) padded to ``n_pad`` with copies of its last one."""
-    out = []
-    for a in arrays:
-        extra = n_pad - a.shape[0]
-        if extra:
-            from . import compiled
-            jnp = compiled._jax().numpy
-            a = jnp.concatenate([a, jnp.broadcast_to(a[-1:], (extra,) + a.shape[1:])])
-        out.append(a)
-    return out
+    jnp = rt.load().numpy
+    return [a if a.shape[0] == n_pad else
+            jnp.concatenate([a, jnp.broadcast_to(a[-1:], (n_pad - a.shape[0],) + a.shape[1:])])
+            for a in arrays]
 
 
 def _compiled_ensemble(generator, method, action, coords, kind, args_key, unroll, collect):
-    """A jitted ``(y0s, t, batched, shared) -> states``: a ``lax.scan`` over the steps of the
-    vmapped step; without ``collect`` the trajectories come in blocks (leading axis), mapped
-    one after the other (``lax.map``), each block's scan keeping it in cache."""
-    from . import compiled
+    """A jitted ``(y0s, t, batched, shared) -> states``: :func:`lieflow.compiled.march`
+    vmapped over the trajectories (the batch rides in the scan's carry); with ``collect``
+    the states of every step, time first, else the final states of blocks of trajectories
+    (leading axis) mapped one after the other (``lax.map``), each block kept in cache."""
+    jax = rt.load()
 
-    jax = compiled._jax()
-    lax = jax.lax
-    step = compiled._step_function(method)
-    fsal = compiled._fsal(method)
+    def one(y0, batched, t, shared):
+        system = rt.JaxSystem(generator, action, coords, kind=kind,
+                              args=_merge(jax, args_key, batched, shared))
+        out = march(system, method, y0, t, unroll, collect)
+        return out.states if collect else out.final
 
-    def system(batched, shared):
-        return compiled.JaxSystem(generator, action, coords, kind=kind,
-                                  args=_merge(jax, args_key, batched, shared))
+    # the scan stacks states with the batch second: keep it there (time first, no transpose)
+    marched = jax.vmap(one, in_axes=(0, 0, None, None), out_axes=1 if collect else 0)
 
     def run(y0s, t, batched, shared):
-        def march(y0, batched):
-            vstep = jax.vmap(lambda y, f, b, tk, hk: step(system(b, shared), tk, y, hk, f),
-                             in_axes=(0, 0 if fsal else None, 0, None, None))
-            f0 = jax.vmap(lambda y, b: system(b, shared).f(t[0], y))(y0, batched) if fsal else None
-
-            def body(carry, th):
-                y, f = carry
-                y_new, f_new = vstep(y, f, batched, th[0], th[1])
-                return (y_new, f_new), (y_new if collect else None)
-
-            (y, _), ys = lax.scan(body, (y0, f0), (t[:-1], t[1:] - t[:-1]), unroll=unroll)
-            return ys if collect else y
-
         if collect:
-            return march(y0s, batched)
-        return lax.map(lambda block: march(*block), (y0s, batched))
+            return marched(y0s, batched, t, shared)
+        return jax.lax.map(lambda blk: marched(blk[0], blk[1], t, shared), (y0s, batched))
 
-    return compiled.jit(run)
+    return rt.jit(run)

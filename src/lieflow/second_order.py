@@ -43,15 +43,19 @@ from .groups.product import DirectProduct
 from .groups.rn import Rn
 from .groups.semidirect import SemidirectProduct
 from .methods import GeneratorError
-from .solve import Solution, solve
+from .outcomes import Outcome
+from .result import Solution
+from .solve import solve
+from .validation import check_callable, event_list, resolve_backend
 
 FORMULATIONS = ("semidirect", "direct")
 #: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on as
 #: they are; ``dense_output`` and ``events`` are translated (they see ``(g, w)``).
-SOLVE_OPTIONS = frozenset({"rtol", "atol", "first_step", "max_step", "max_steps", "t_eval"})
+SOLVE_OPTIONS = frozenset({"rtol", "atol", "first_step", "max_step", "max_steps", "t_eval",
+                           "unroll", "buffer"})
 
 
-@dataclass(repr=False)
+@dataclass(frozen=True, kw_only=True, repr=False)
 class SecondOrderSolution(Solution):
     """Result of :func:`solve_second_order` (and of :func:`solve_embedded`).
 
@@ -65,10 +69,14 @@ class SecondOrderSolution(Solution):
     y : array
         The integrated states: ``(K, N, N)`` elements of the bundle's group for
         :func:`solve_second_order`, ``(K, n*n + dim)`` vectors for :func:`solve_embedded`.
-    nfev, success, status, message, method
-        As for :class:`~lieflow.solve.Solution`; ``nfev`` counts ``accel`` calls.
+    nfev, outcome, success, status, message, method
+        As for :class:`~lieflow.result.Solution`; ``nfev`` counts ``accel`` calls.
+    sol : callable or None
+        With ``dense_output=True``: ``sol(t) -> (g, w)``.
     formulation : str
         ``"semidirect"``, ``"direct"`` or ``"embedded"``.
+    g_events, w_events : list of arrays or None
+        Per event function, the configurations and velocities where it fired.
     """
 
     g: np.ndarray = None
@@ -78,10 +86,19 @@ class SecondOrderSolution(Solution):
     w_events: list = None
 
     @classmethod
-    def from_solution(cls, sol: Solution, g, w, formulation: str) -> "SecondOrderSolution":
-        """``sol`` (states on a tangent bundle) with its configurations and velocities."""
-        return cls(**{f.name: getattr(sol, f.name) for f in fields(Solution)}, g=g, w=w,
-                   formulation=formulation)
+    def from_solution(cls, sol: Solution, g, w, formulation: str,
+                      unpack=None) -> "SecondOrderSolution":
+        """``sol`` (states on a tangent bundle) with its configurations ``g`` and velocities
+        ``w``; ``unpack`` (a state -> ``(g, w)``), if given, reads its dense output and event
+        states as ``(g, w)``."""
+        extra = {}
+        if unpack is not None and sol.sol is not None:
+            extra["sol"] = lambda t: unpack(sol.sol(t))
+        if unpack is not None and sol.y_events is not None:
+            pairs = [unpack(y) if len(y) else (y, y) for y in sol.y_events]
+            extra.update(g_events=[p[0] for p in pairs], w_events=[p[1] for p in pairs])
+        base = {f.name: getattr(sol, f.name) for f in fields(Solution)}
+        return cls(**dict(base, **extra), g=g, w=w, formulation=formulation)
 
     def __repr__(self):
         return super().__repr__().replace("Solution(", f"SecondOrderSolution({self.formulation}, ", 1)
@@ -159,15 +176,15 @@ class TangentBundle:
             try:
                 a = np.asarray(accel(t, g, w), dtype=float)
             except Exception as err:  # the user's function: name it and the time
-                raise GeneratorError(f"accel raised {type(err).__name__}: {err} "
-                                     f"at t = {float(t)!r}") from err
+                raise GeneratorError(Outcome.GENERATOR_RAISED, who="accel", t=float(t),
+                                     error=f"{type(err).__name__}: {err}") from err
             if a.shape != (dim,):
                 if a.size != dim or a.ndim > 1:
-                    raise GeneratorError(f"accel returned shape {a.shape} at t = {float(t)!r}; "
-                                         f"{self.G.name} needs velocities of shape ({dim},)")
+                    raise GeneratorError(Outcome.GENERATOR_SHAPE, who="accel", t=float(t),
+                                         shape=a.shape, group=self.G.name, expected=(dim,))
                 a = a.reshape(dim)
             if not np.isfinite(a).all():
-                raise GeneratorError(f"accel returned NaN or inf at t = {float(t)!r}")
+                raise GeneratorError(Outcome.GENERATOR_NONFINITE, who="accel", t=float(t))
             return self.join(w, a)
 
         return xi
@@ -184,8 +201,7 @@ class TangentBundle:
 
     def event(self, ev):
         """``ev(t, g, w)`` as an event on the packed state, keeping ``terminal``/``direction``."""
-        if not callable(ev):
-            raise TypeError(f"events must be callables event(t, g, w) -> float; got {ev!r}")
+        check_callable(ev, "events", "event(t, g, w) -> float")
 
         def packed(t, y):
             return ev(t, *self.unpack(y))
@@ -287,13 +303,14 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     check : bool
         Verify that ``g0`` lies on ``group`` to ``tol``.
     backend : {None, "numpy", "jax"}
-        ``"jax"`` runs the compiled path (:func:`lieflow.compiled.solve_jax`; ``accel``
+        ``"jax"`` runs the compiled path (:mod:`lieflow.compiled`; ``accel``
         must be traceable by JAX, e.g. written with ``jax.numpy``); None picks it when
         ``g0`` or ``w0`` is a JAX array. ``sol.g`` and ``sol.w`` are then JAX arrays.
     **options
         Passed to :func:`lieflow.solve.solve` (names in :data:`SOLVE_OPTIONS`): ``rtol``,
         ``atol``, ``first_step``, ``max_step``, ``max_steps`` for adaptive steps, and
-        ``t_eval`` for states at given times (interpolated on ``TG``). Also
+        ``t_eval`` for states at given times (interpolated on ``TG``), ``unroll`` and
+        ``buffer`` for the compiled path. Also
         ``dense_output=True`` (``sol.sol(t)`` returns ``(g, w)``) and ``events``:
         functions ``event(t, g, w) -> float`` with SciPy's ``terminal`` and
         ``direction`` attributes; ``sol.t_events``, ``sol.g_events``, ``sol.w_events``.
@@ -309,32 +326,23 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     """
     if group is None:
         raise ValueError("give the configuration group, e.g. group=lf.SO3 or group=lf.SE3")
-    if not callable(accel):
-        raise TypeError(f"accel must be callable as accel(t, g, w); got {accel!r}")
+    check_callable(accel, "accel", "accel(t, g, w)")
     dense_output = options.pop("dense_output", False)
     events = options.pop("events", None)
     unknown = sorted(set(options) - SOLVE_OPTIONS)
     if unknown:
         raise TypeError(f"solve_second_order got unexpected options {unknown}; it passes on "
                         f"{sorted(SOLVE_OPTIONS | {'dense_output', 'events'})} to lieflow.solve")
-    if backend is None and any(type(x).__module__.startswith("jax") for x in (g0, w0)):
-        backend = "jax"
+    backend = resolve_backend(backend, g0, w0)
     bundle = tangent_bundle(group, side, formulation)
     generator = bundle.traceable_generator(accel) if backend == "jax" else bundle.generator(accel)
     g0, w0 = _initial_state(group, g0, w0, check, tol)
-    if events is not None:
-        events = [bundle.event(ev) for ev in (events if isinstance(events, (list, tuple)) else [events])]
+    events = [bundle.event(ev) for ev in event_list(events)] or None
     # g0 was checked above; the packed state is on TG by construction
     sol = solve(generator, bundle.pack(g0, w0), t_span, h=h, method=method,
                 action=bundle.action, coordinates=coordinates, check=False,
                 dense_output=dense_output, events=events, backend=backend, **options)
-    out = SecondOrderSolution.from_solution(sol, *bundle.unpack(sol.y), formulation)
-    if sol.sol is not None:  # dense output and event states as (g, w)
-        out.sol = lambda t: bundle.unpack(sol.sol(t))
-    if sol.y_events is not None:
-        pairs = [bundle.unpack(y) if len(y) else (y, y) for y in sol.y_events]
-        out.g_events, out.w_events = [p[0] for p in pairs], [p[1] for p in pairs]
-    return out
+    return SecondOrderSolution.from_solution(sol, *bundle.unpack(sol.y), formulation, bundle.unpack)
 
 
 def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", rtol=1e-13,
@@ -371,7 +379,9 @@ def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", r
     out = solve_ivp(rhs, t_span, np.concatenate([g0.ravel(), w0]), method=method, rtol=rtol,
                     atol=atol, t_eval=t_eval)
     z = out.y.T
-    return SecondOrderSolution(t=out.t, y=z, nfev=out.nfev, success=bool(out.success),
-                               status=out.status, message=out.message, method=f"scipy:{method}",
+    outcome = {0: Outcome.COMPLETED, 1: Outcome.TERMINAL_EVENT}.get(out.status,
+                                                                     Outcome.SOLVER_FAILED)
+    return SecondOrderSolution(t=out.t, y=z, nfev=out.nfev, outcome=outcome,
+                               message=out.message, method=f"scipy:{method}",
                                n_steps=len(out.t) - 1, g=z[:, : n * n].reshape(-1, n, n),
                                w=z[:, n * n:], formulation="embedded")

@@ -1,4 +1,4 @@
-"""Singular scalar coefficients of the closed-form groups (DESIGN.md, numerics policy).
+"""Singular scalar coefficients of the closed-form groups (ARCHITECTURE.md, numerics policy).
 
 Every coefficient is an even function of the rotation angle ``theta`` with a removable
 singularity at 0, so each one is evaluated from ``theta2 = theta**2`` (what callers

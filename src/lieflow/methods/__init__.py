@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from .base import GeneratorError, Method, System
+from .base import GeneratorError, Method, StepResult, System
 from .embedded import embedded_methods
 from .extrinsic import ExtrinsicRK
 from .frozen import CommutatorFree, CrouchGrossman
@@ -44,11 +44,18 @@ def get_method(method) -> Method:
     raise ValueError(f"unknown method {method!r}; valid names: {', '.join(sorted(METHODS))}")
 
 
+def names_with(capability: str) -> str:
+    """The registered methods whose boolean or order attribute ``capability`` (e.g.
+    ``"adaptive"``, ``"dense_order"``) is set, as a comma-separated list for messages."""
+    return ", ".join(sorted(n for n, m in METHODS.items() if getattr(m, capability)))
+
+
 def methods() -> list[dict]:
     """One row per registered method: name, order, stages, fevals, exponentials, commutators, ..."""
     return [m.describe() for m in METHODS.values()]
 
 
 __all__ = ["ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman", "CommutatorFree",
-           "ExtrinsicRK", "Method", "System", "GeneratorError", "METHODS", "get_method", "methods",
+           "ExtrinsicRK", "Method", "StepResult", "System", "GeneratorError", "METHODS", "get_method",
+           "methods", "names_with",
            "TABLEAUX"]

@@ -1,32 +1,71 @@
-"""What every integrator shares: the bound ODE system and the method contract.
+"""What every integrator shares: the bound ODE system, the step result and the method contract.
 
-A method is data plus one small engine. Its ``step(system, t, y, h)`` is stateless
-and returns ``(y_new, error_estimate_or_None, stats)``; the driver owns the loop.
+A method is data plus one small engine. Its ``step(system, t, y, h, f0=None)`` is
+stateless and returns a :class:`StepResult`; the driver owns the loop.
 
 Contract for whoever adds a method:
 
 1. subclass :class:`Method`, set ``name``, ``order``, ``stages`` and the per-step
-   counts ``fevals``, ``exponentials``, ``commutators``;
-2. evaluate the generator only through ``system.f`` (it counts and validates), move
-   points only through ``system.move`` (action + coordinates) and use
-   ``system.dinv``/``system.bracket`` for algebra operations, so the method works for
-   every group, action and coordinate map it accepts;
-3. list the actions it accepts in ``actions`` and whether it needs exponential
-   coordinates (``exp_only``);
-4. register it in :mod:`lieflow.methods` and add it to the method list of the
-   convergence-order test.
+   counts ``fevals`` (generator evaluations of one step that is given ``f0``),
+   ``exponentials``, ``commutators``;
+2. declare its capabilities: ``adaptive`` and ``error_order`` with an ``error_norm``
+   (an embedded error estimate), ``fsal`` (the step returns the generator at the new
+   point, ``StepResult.f_new``, which the driver passes as the next step's ``f0``),
+   ``dense_order`` with an ``interpolant`` (a continuous extension);
+3. implement ``step(system, t, y, h, f0=None)``: ``f0``, when given, is the generator
+   at ``(t, y)`` and replaces the first stage's evaluation; evaluate the generator only
+   through ``system.f`` (it counts and validates), move points only through
+   ``system.move`` (action + coordinates) and use ``system.dinv``/``system.bracket``
+   for algebra operations, so the method works for every group, action and coordinate
+   map it accepts;
+4. list the action classes it accepts in ``actions`` (checked with ``isinstance``, so
+   subclasses are accepted) and whether it needs exponential coordinates (``exp_only``);
+5. register it in :mod:`lieflow.methods`; the registry feeds the convergence-order and
+   evaluation-count tests.
 """
 
 from __future__ import annotations
 
+from typing import Any, NamedTuple
+
 import numpy as np
 
-from ..actions import Action
+from ..actions import Action, ConjugationAction, LeftAction, RightAction
 from ..coordinates import ExpCoordinates
+from ..outcomes import Outcome
+
+
+class StepResult(NamedTuple):
+    """What one step returns (a pytree under JAX).
+
+    Attributes
+    ----------
+    y : array
+        The new point, shaped like the old one.
+    error : array, tuple of arrays, or None
+        The embedded error estimate in the algebra (``adaptive`` methods), else None.
+    f_new : array or None
+        The generator at the new point (``fsal`` methods), else None.
+    data : object or None
+        What the method's ``interpolant`` needs (methods with ``dense_order``), else None.
+    """
+
+    y: Any
+    error: Any = None
+    f_new: Any = None
+    data: Any = None
 
 
 class GeneratorError(RuntimeError):
-    """The user's generator raised, or returned a non-finite or mis-shaped value."""
+    """The user's generator raised, or returned a non-finite or mis-shaped value.
+
+    ``outcome`` (an :class:`~lieflow.outcomes.Outcome`) and ``facts`` (``who``, ``t``,
+    ...) make the solve's message; ``str(err)`` is that message without the prefix.
+    """
+
+    def __init__(self, outcome: Outcome, **facts):
+        self.outcome, self.facts = outcome, facts
+        super().__init__(outcome.describe(**facts))
 
 
 class System:
@@ -43,10 +82,14 @@ class System:
         Leading axes of the state (empty for a single trajectory).
     kind : {"element", "vector"}
         What the points are (:meth:`Action.point_kind` of one unbatched point).
+    args : object, optional
+        Parameters: when given, the generator is called as ``generator(t, y, args)``.
     """
 
-    def __init__(self, generator, action: Action, coordinates=None, batch_shape=(), kind="element"):
+    def __init__(self, generator, action: Action, coordinates=None, batch_shape=(), kind="element",
+                 args=None):
         self.generator = generator
+        self.args = args
         self.action = action
         self.group = action.group
         self.coordinates = ExpCoordinates() if coordinates is None else coordinates
@@ -56,24 +99,30 @@ class System:
         self.kind = kind
         self.nfev = 0
 
+    def evaluate(self, t, y):
+        """The generator's value at ``(t, y)``, as it returns it (no count, no checks)."""
+        return self.generator(t, y) if self.args is None else self.generator(t, y, self.args)
+
     def f(self, t, y):
         """Evaluate the generator, counting the call and checking the shape."""
         self.nfev += 1
         try:
-            xi = np.asarray(self.generator(t, y), dtype=float)
+            xi = np.asarray(self.evaluate(t, y), dtype=float)
         except GeneratorError:  # already names the time and the cause (e.g. a wrapped accel)
             raise
         except Exception as err:  # the user's code failed: the driver stops cleanly
-            raise GeneratorError(f"generator raised {type(err).__name__}: {err} "
-                                 f"at t = {float(t)!r}") from err
+            raise GeneratorError(Outcome.GENERATOR_RAISED, who="generator", t=float(t),
+                                 error=f"{type(err).__name__}: {err}") from err
         if xi.shape != self.xi_shape:
             if xi.size == np.prod(self.xi_shape, dtype=int) and xi.ndim <= 1:
                 return xi.reshape(self.xi_shape)
-            raise GeneratorError(
-                f"generator returned shape {xi.shape} at t = {float(t)!r}; {self.group.name} "
-                f"needs algebra vectors of shape {self.xi_shape}"
-            )
+            raise GeneratorError(Outcome.GENERATOR_SHAPE, who="generator", t=float(t),
+                                 shape=xi.shape, group=self.group.name, expected=self.xi_shape)
         return xi
+
+    def first(self, t, y, f0=None):
+        """The generator at the step's start: ``f0`` when the driver knows it, else ``f(t, y)``."""
+        return self.f(t, y) if f0 is None else f0
 
     def move(self, u, y):
         """The point moved by the coordinate map of ``u``: ``exp(u) y``, ``y exp(u)``, ..."""
@@ -98,24 +147,42 @@ class Method:
     name: str = "method"
     order: int
     stages: int
+    #: generator evaluations per step, given ``f0``
     fevals: int
     exponentials: int
     commutators: int
-    #: action classes accepted, by name
-    actions: tuple = ("LeftAction", "RightAction", "ConjugationAction")
+    #: action classes accepted (``isinstance``: subclasses too)
+    actions: tuple = (LeftAction, RightAction, ConjugationAction)
     #: True when the method is built for the exponential map only
     exp_only: bool = True
     #: True for methods that stay on the manifold (False: extrinsic baseline)
     intrinsic: bool = True
+    #: an embedded error estimate (``error_norm``) of order ``error_order``: adaptive steps
+    adaptive: bool = False
+    error_order: int | None = None
+    #: first same as last: ``step`` returns ``f_new``, the next step's ``f0``
+    fsal: bool = False
+    #: order of the continuous extension ``interpolant`` (None: the method has none)
+    dense_order: int | None = None
 
-    def step(self, system: System, t: float, y, h: float):
+    def step(self, system: System, t, y, h, f0=None) -> StepResult:
+        """One step from ``(t, y)`` of size ``h``; ``f0``, if given, is ``xi(t, y)``."""
         raise NotImplementedError
+
+    def error_norm(self, system: System, y, y_new, error, rtol, atol):
+        """Scaled norm of a step's ``error`` (``adaptive`` methods): accepted when <= 1."""
+        raise NotImplementedError(f"method {self.name!r} has no error estimate")
+
+    def interpolant(self, system: System, t, y, h, data):
+        """``theta -> u(theta)`` in the algebra over ``[t, t + h]`` (``dense_order`` set)."""
+        raise NotImplementedError(f"method {self.name!r} has no continuous extension")
 
     def validate(self, system: System):
         """Raise ``ValueError`` if this method cannot run ``system``."""
-        kind = type(system.action).__name__
-        if kind not in self.actions:
-            raise ValueError(f"method {self.name!r} does not accept {kind}; it accepts {self.actions}")
+        if not isinstance(system.action, self.actions):
+            names = tuple(a.__name__ for a in self.actions)
+            raise ValueError(f"method {self.name!r} does not accept {type(system.action).__name__}; "
+                             f"it accepts {names}")
         if self.exp_only and not isinstance(system.coordinates, ExpCoordinates):
             raise ValueError(
                 f"method {self.name!r} is built on the exponential map; use coordinates='exp' "
@@ -126,7 +193,9 @@ class Method:
         """One row of :func:`lieflow.methods`."""
         return dict(name=self.name, order=self.order, stages=self.stages, fevals=self.fevals,
                     exponentials=self.exponentials, commutators=self.commutators,
-                    intrinsic=self.intrinsic, actions=self.actions)
+                    intrinsic=self.intrinsic, adaptive=self.adaptive, fsal=self.fsal,
+                    dense_order=self.dense_order,
+                    actions=tuple(a.__name__ for a in self.actions))
 
     def __repr__(self):
         return f"<{type(self).__name__} {self.name!r}, order {self.order}>"

@@ -21,7 +21,7 @@ import numpy as np
 from scipy.integrate import DOP853, RK23, RK45
 
 from .._backend import namespace
-from .base import Method, linear_combination, nonzero
+from .base import Method, StepResult, linear_combination, nonzero
 from .frozen import CommutatorFree
 from .rkmk import RKMK
 from .tableau import ButcherTableau, check_order_conditions
@@ -75,6 +75,7 @@ class EmbeddedRKMK(RKMK):
     """
 
     adaptive = True
+    fsal = True
 
     def __init__(self, tableau, error_weights, error_order, dense, dense_order, name):
         super().__init__(tableau, name=name)
@@ -91,15 +92,16 @@ class EmbeddedRKMK(RKMK):
     def step(self, system, t, y, h, f0=None):
         K, y_new, f_new = self.stage_derivatives(system, t, y, h, f0)
         e = h * linear_combination(self.error_weights, K, nonzero(self.error_weights))
-        return y_new, e, {"K": K, "f_new": f_new}
+        return StepResult(y_new, e, f_new, K)
 
     def error_norm(self, system, y, y_new, e, rtol, atol):
         """RMS of :func:`scaled_error`; the step is accepted when it is <= 1."""
         return _rms(scaled_error(system, e, y, y_new, rtol, atol))
 
-    def interpolant(self, system, t, y, h, stats):
-        """``theta -> u(theta)`` in the algebra over the step ``[t, t + h]``."""
-        K = stats["K"]
+    def interpolant(self, system, t, y, h, data):
+        """``theta -> u(theta)`` in the algebra over the step ``[t, t + h]``; ``data`` is
+        the step's stage derivatives ``K``."""
+        K = data
         Q = h * np.tensordot(self.dense_coefficients, np.stack(K), axes=([0], [0]))  # (d, dim)
 
         def u(theta):
@@ -137,7 +139,7 @@ class EmbeddedDOP853(EmbeddedRKMK):
         K, y_new, f_new = self.stage_derivatives(system, t, y, h, f0)
         e5 = h * linear_combination(self.e5, K, nonzero(self.e5))
         e3 = h * linear_combination(self.e3, K, nonzero(self.e3))
-        return y_new, (e5, e3), {"K": K, "f_new": f_new}
+        return StepResult(y_new, (e5, e3), f_new, K)
 
     def error_norm(self, system, y, y_new, e, rtol, atol):
         s5 = scaled_error(system, e[0], y, y_new, rtol, atol)
@@ -147,11 +149,11 @@ class EmbeddedDOP853(EmbeddedRKMK):
         zero = (n5 == 0.0) & (n3 == 0.0)  # a select, not an if, so that JAX can trace it
         return xp.where(zero, 0.0, n5 / xp.sqrt(xp.where(zero, 1.0, (n5 + 0.01 * n3) * s5.size)))[()]
 
-    def interpolant(self, system, t, y, h, stats):
+    def interpolant(self, system, t, y, h, data):
         coefficients = []  # the three extra stages are evaluated on the first call only
 
         def build():
-            K = list(stats["K"])
+            K = list(data)
             q = self._truncation(system)
             for a, c in zip(self._extra_a, self._extra_c):
                 U = h * linear_combination(a, K, nonzero(a[: len(K)]))
@@ -186,6 +188,7 @@ class EmbeddedCommutatorFree(Method):
     """
 
     adaptive = True
+    fsal = True
     name, order, stages, fevals, commutators = "cf43", 4, 5, 5, 0
     error_order = 3
     dense_order = 3
@@ -209,32 +212,23 @@ class EmbeddedCommutatorFree(Method):
         return g
 
     def step(self, system, t, y, h, f0=None):
-        cf4 = self.cf4
-        F = [system.f(t, y) if f0 is None else f0]
-        Y = [y]
-        for i in range(1, cf4.stages):
-            k = cf4._reuse[i]
-            factors = cf4.stage_factors[i]
-            Yi = cf4._apply(system, factors, F, y, h) if k is None else \
-                cf4._apply(system, factors[-1:], F, Y[k], h)
-            Y.append(Yi)
-            F.append(system.f(t + cf4.c[i] * h, Yi))
+        F = self.cf4.stages_of(system, t, y, h, f0)
         F3bar = system.f(t + 0.75 * h, system.move((0.75 * h) * F[1], y))
-        g = self._increment(system, cf4.final_factors, F, h)
+        g = self._increment(system, self.cf4.final_factors, F, h)
         g_hat = self._increment(system, self.partner.final_factors, [F[0], F[1], F3bar], h)
         y_new = system.action.act(g, y, system.kind)
         G = system.group
         e = G.log(G.compose(G.inverse(g_hat), g))
         u1 = G.log(g)
         f_new = system.f(t + h, y_new)
-        return y_new, e, {"u1": u1, "f0": F[0], "f_new": f_new}
+        return StepResult(y_new, e, f_new, {"u1": u1, "f0": F[0], "f_new": f_new})
 
     def error_norm(self, system, y, y_new, e, rtol, atol):
         return _rms(scaled_error(system, e, y, y_new, rtol, atol))
 
-    def interpolant(self, system, t, y, h, stats):
-        return hermite_interpolant(system, stats["u1"], h * stats["f0"],
-                                   h * system.dinv(stats["u1"], stats["f_new"]))
+    def interpolant(self, system, t, y, h, data):
+        return hermite_interpolant(system, data["u1"], h * data["f0"],
+                                   h * system.dinv(data["u1"], data["f_new"]))
 
 
 def hermite_interpolant(system, u1, du0, du1):

@@ -8,7 +8,7 @@ integrated as an ODE in R^N. The result drifts off the manifold at the method's 
 
 from __future__ import annotations
 
-from .base import Method, linear_combination, nonzero
+from .base import Method, StepResult, linear_combination, nonzero
 from .tableau import ButcherTableau
 
 
@@ -25,11 +25,11 @@ class ExtrinsicRK(Method):
         self._weights = nonzero(tableau.b)
         self.fevals, self.exponentials, self.commutators = self.stages, 0, 0
 
-    def step(self, system, t, y, h):
+    def step(self, system, t, y, h, f0=None):
         a, c = self.tableau.a, self.tableau.c
         velocity = system.velocity
-        k = []
-        for i, row in enumerate(self._rows):
+        k = [velocity(system.first(t, y, f0), y)]
+        for i, row in enumerate(self._rows[1:], start=1):
             Yi = y + h * linear_combination(a[i], k, row) if row else y
             k.append(velocity(system.f(t + c[i] * h, Yi), Yi))
-        return y + h * linear_combination(self.tableau.b, k, self._weights), None, {"nfev": self.fevals}
+        return StepResult(y + h * linear_combination(self.tableau.b, k, self._weights))

@@ -19,7 +19,7 @@ from fractions import Fraction
 
 import numpy as np
 
-from .base import Method, linear_combination, nonzero
+from .base import Method, StepResult, linear_combination, nonzero
 from .tableau import ButcherTableau, check_order_conditions
 
 
@@ -47,12 +47,12 @@ class CrouchGrossman(Method):
             y = system.move((h * coefficients[j]) * F[j], y)
         return y
 
-    def step(self, system, t, y, h):
+    def step(self, system, t, y, h, f0=None):
         a, c = self.tableau.a, self.tableau.c
-        F = []
-        for i, row in enumerate(self._rows):
+        F = [system.first(t, y, f0)]
+        for i, row in enumerate(self._rows[1:], start=1):
             F.append(system.f(t + c[i] * h, self._compose(system, a[i], row, F, y, h)))
-        return self._compose(system, self.tableau.b, self._weights, F, y, h), None, {"nfev": self.fevals}
+        return StepResult(self._compose(system, self.tableau.b, self._weights, F, y, h))
 
 
 class CommutatorFree(Method):
@@ -88,9 +88,10 @@ class CommutatorFree(Method):
         if not np.allclose(a.sum(axis=1), self.c):
             raise ValueError(f"{name}: stage factors do not sum to the nodes c")
         check_order_conditions(name, a, b, order)
-        self._reuse = [self._prefix_stage(i) for i in range(s)]
+        #: per stage, the earlier stage whose point it continues from (None: from y0)
+        self.reuse = [self._prefix_stage(i) for i in range(s)]
         self.fevals = s
-        self.exponentials = sum(len(f) - (1 if self._reuse[i] is not None else 0)
+        self.exponentials = sum(len(f) - (1 if self.reuse[i] is not None else 0)
                                 for i, f in enumerate(self.stage_factors)) + len(self.final_factors)
         self.commutators = 0
 
@@ -101,18 +102,26 @@ class CommutatorFree(Method):
                 return k
         return None
 
-    def _apply(self, system, factors, F, y, h):
+    def apply(self, system, factors, F, y, h):
+        """``y`` moved by the exponentials of ``factors`` (rows over the stage fields ``F``),
+        the first row's applied first."""
         for row in factors:
             idx = nonzero(row)
             y = system.move(h * linear_combination(row, F, idx), y)
         return y
 
-    def step(self, system, t, y, h):
-        F, Y = [], []
-        for i, factors in enumerate(self.stage_factors):
-            k = self._reuse[i]
-            Yi = self._apply(system, factors, F, y, h) if k is None else \
-                self._apply(system, factors[-1:], F, Y[k], h)
+    def stages_of(self, system, t, y, h, f0=None):
+        """The stage fields ``F_i`` of one step (``f0``, if given, is the first)."""
+        F, Y = [system.first(t, y, f0)], [y]
+        for i in range(1, self.stages):
+            k = self.reuse[i]
+            factors = self.stage_factors[i]
+            Yi = self.apply(system, factors, F, y, h) if k is None else \
+                self.apply(system, factors[-1:], F, Y[k], h)
             Y.append(Yi)
             F.append(system.f(t + self.c[i] * h, Yi))
-        return self._apply(system, self.final_factors, F, y, h), None, {"nfev": self.fevals}
+        return F
+
+    def step(self, system, t, y, h, f0=None):
+        F = self.stages_of(system, t, y, h, f0)
+        return StepResult(self.apply(system, self.final_factors, F, y, h))

@@ -14,7 +14,7 @@ series the method truncates it at ``ad^(p-2)``, which keeps order ``p``
 
 from __future__ import annotations
 
-from .base import Method, linear_combination, nonzero
+from .base import Method, StepResult, linear_combination, nonzero
 from .tableau import ButcherTableau
 
 
@@ -60,7 +60,7 @@ class RKMK(Method):
         for i, row in enumerate(self._rows):
             if not row:
                 Y = y
-                F = f0 if (i == 0 and f0 is not None) else system.f(t + c[i] * h, y)
+                F = system.first(t, y, f0) if i == 0 else system.f(t + c[i] * h, y)
                 K.append(F)
                 continue
             U = h * linear_combination(a[i], K, row)
@@ -69,10 +69,10 @@ class RKMK(Method):
             K.append(system.dinv(U, F, q))
         return K, Y, F
 
-    def step(self, system, t, y, h):
-        K = self.stage_derivatives(system, t, y, h)[0]
+    def step(self, system, t, y, h, f0=None):
+        K = self.stage_derivatives(system, t, y, h, f0)[0]
         V = h * linear_combination(self.tableau.b, K, self._weights)
-        return system.move(V, y), None, {"nfev": self.fevals}
+        return StepResult(system.move(V, y))
 
 
 class RKMK4Optimised(Method):
@@ -91,11 +91,11 @@ class RKMK4Optimised(Method):
     name = "rkmk4_opt"
     order, stages, fevals, exponentials, commutators = 4, 4, 4, 4, 2
 
-    def step(self, system, t, y, h):
+    def step(self, system, t, y, h, f0=None):
         s = system.bracket_sign
-        F1 = h * system.f(t, y)
+        F1 = h * system.first(t, y, f0)
         F2 = h * system.f(t + h / 2, system.move(F1 / 2, y))
         F3 = h * system.f(t + h / 2, system.move(F2 / 2 + (s / 8) * system.bracket(F1, F2), y))
         F4 = h * system.f(t + h, system.move(F3, y))
         V = (F1 + 2 * F2 + 2 * F3 + F4) / 6 + (s / 12) * system.bracket(F1, F4)
-        return system.move(V, y), None, {"nfev": 4}
+        return StepResult(system.move(V, y))

@@ -1,0 +1,139 @@
+"""The JAX runtime of the compiled path (extra ``lieflow[jax]``): set-up, jit, caches.
+
+Nothing here integrates; :mod:`lieflow.compiled` and :mod:`lieflow.ensemble` build
+their loops on it.
+
+Precision. The first call into the JAX path (:func:`load`: ``lf.integrate``,
+``backend="jax"``) imports JAX and turns on ``jax_enable_x64``, unless the environment
+variable ``JAX_ENABLE_X64`` is set, so states are float64 and agree with the NumPy path
+to round-off; inputs are cast to JAX's default float dtype (:func:`float_array`), so a
+float32 array made before that first call is promoted. Call :func:`setup` before tracing
+your own functions, so that the flag does not change under a trace. float32 works: set
+``JAX_ENABLE_X64=0`` before starting Python; the small-angle switch points of
+:mod:`lieflow.groups.coefficients` are tuned for float64 but both branches stay accurate
+to float32 round-off (measured accuracies: ``benchmarks/README.md``).
+
+Compiler options. On the CPU, the solvers' top-level compiled functions are compiled
+with XLA's older loop emitters (:data:`CPU_OPTIONS`), faster for the many small
+elementwise kernels of a Lie group step (figures in ``benchmarks/README.md``). JAX takes
+compiler options only for a jit called outside any trace, so :func:`lieflow.integrate`,
+which may run inside the user's own ``jit``, keeps JAX's defaults.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from .actions import Action
+from .methods import System
+
+_modules = []
+
+
+def load():
+    """The ``jax`` module, imported once, with float64 on unless ``JAX_ENABLE_X64`` is set."""
+    if not _modules:
+        try:
+            import jax
+        except ImportError as err:  # pragma: no cover - exercised only without the extra
+            raise ImportError("the compiled path needs JAX: pip install 'lieflow[jax]' "
+                              "(or pip install jax)") from err
+        if "JAX_ENABLE_X64" not in os.environ:
+            jax.config.update("jax_enable_x64", True)
+        _modules.append(jax)
+    return _modules[0]
+
+
+def setup():
+    """Import JAX and turn on float64 (see the module docstring); returns the ``jax`` module."""
+    return load()
+
+
+#: XLA CPU options for lieflow's top-level compiled functions: the older loop emitters
+#: instead of the MLIR fusion emitters of JAX 0.5+ (about 20% faster here).
+CPU_OPTIONS = {"xla_cpu_use_fusion_emitters": False}
+_compiler_options = []
+
+
+def jit(fn, top_level=True):
+    """``jax.jit(fn)`` with :data:`CPU_OPTIONS` when JAX runs on the CPU and accepts them
+    (checked once). ``top_level=False`` for a function that may run inside the user's
+    ``jit``, ``vmap`` or ``grad``, where JAX refuses compiler options."""
+    jax = load()
+    if not top_level:
+        return jax.jit(fn)
+    if not _compiler_options:
+        options = None
+        if jax.default_backend() == "cpu":
+            try:
+                jax.jit(lambda x: x + 1.0, compiler_options=CPU_OPTIONS)(1.0)
+                options = CPU_OPTIONS
+            except Exception:  # pragma: no cover - an XLA that dropped the option
+                options = None
+        _compiler_options.append(options)
+    return jax.jit(fn, compiler_options=_compiler_options[0])
+
+
+def float_array(y):
+    """``y`` as a JAX array of JAX's default float dtype (float64 with x64 on)."""
+    jnp = load().numpy
+    y = jnp.asarray(y)
+    dtype = jnp.result_type(float)
+    return y if y.dtype == dtype else y.astype(dtype)
+
+
+_CACHE: dict = {}
+_CACHE_SIZE = 256
+
+
+def cached(build, *key):
+    """``build(*key)``, memoised on ``key`` (everything static of a compiled function).
+
+    Actions in ``key`` are keyed by their type and group, so that
+    ``lf.LeftAction(lf.SO3)`` written anew at each call finds the compiled function; an
+    unhashable key (e.g. a ``functools.partial`` of an array) is built afresh each call.
+    """
+    parts = tuple((type(k), k.group) if isinstance(k, Action) else k for k in key)
+    try:
+        hit = _CACHE.get((build.__name__,) + parts)
+    except TypeError:  # unhashable
+        return build(*key)
+    if hit is None:
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        hit = _CACHE[(build.__name__,) + parts] = build(*key)
+    return hit
+
+
+def _not_traceable_errors():
+    jax = load()
+    return (jax.errors.TracerArrayConversionError, jax.errors.ConcretizationTypeError,
+            jax.errors.TracerBoolConversionError, jax.errors.TracerIntegerConversionError)
+
+
+class JaxSystem(System):
+    """A :class:`~lieflow.methods.System` whose generator JAX can trace.
+
+    ``f`` calls the generator directly (no ``np.asarray``) and checks only the shape,
+    which is static; ``nfev`` counts calls at trace time.
+    """
+
+    def f(self, t, y):
+        jnp = load().numpy
+        self.nfev += 1
+        try:
+            xi = jnp.asarray(self.evaluate(t, y))
+        except _not_traceable_errors() as err:
+            raise TypeError(
+                "the generator is not traceable by JAX, which the compiled path (backend='jax', "
+                "lf.integrate, lf.solve_ensemble(backend='jax')) needs: write it with jax.numpy "
+                "(import jax.numpy as jnp; jnp.sin, jnp.stack, ...) instead of numpy, and use "
+                "jnp.where or jax.lax.cond instead of Python 'if' on values. JAX said: "
+                f"{type(err).__name__}: {str(err).splitlines()[0]}") from err
+        if xi.shape != self.xi_shape:
+            if xi.size == math.prod(self.xi_shape) and xi.ndim <= 1:
+                return xi.reshape(self.xi_shape)
+            raise ValueError(f"generator returned shape {xi.shape}; {self.group.name} needs "
+                             f"algebra vectors of shape {self.xi_shape}")
+        return xi

@@ -1,0 +1,111 @@
+"""The results of the solvers, each built once (keyword-only) and never changed after.
+
+Conventions follow ``scipy.integrate.solve_ivp`` where they apply (``t``, ``y``,
+``nfev``, ``success``, ``status``, ``message``, ``sol``, ``t_events``, ``y_events``),
+except that ``y`` is time-first: ``y[k]`` is the state at ``t[k]``. ``success`` and
+``status`` are read from the :class:`~lieflow.outcomes.Outcome`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from .outcomes import Outcome
+
+
+class Ended:
+    """``success`` and ``status`` of a result, read from its ``outcome``."""
+
+    outcome: Outcome
+
+    @property
+    def success(self) -> bool:
+        return self.outcome.success
+
+    @property
+    def status(self) -> int:
+        return self.outcome.status
+
+
+@dataclass(frozen=True, kw_only=True)
+class Solution(Ended):
+    """Result of :func:`lieflow.solve`.
+
+    Attributes
+    ----------
+    t : (K,) array
+        Times of the stored states (the steps, or ``t_eval``).
+    y : (K, *point_shape) array
+        States, time first.
+    nfev : int
+        Generator evaluations.
+    outcome : Outcome
+        How the solve ended (:class:`lieflow.outcomes.Outcome`).
+    message : str
+        What happened, at what time, and what to do.
+    method : str
+    sol : callable or None
+        With ``dense_output=True``: ``sol(t)`` gives points on the manifold.
+    t_events, y_events : list of arrays or None
+        Per event function, the times and states where it fired.
+    n_steps, n_rejected : int
+    success : bool
+        ``outcome.success``: the end of the interval or a terminal event was reached.
+    status : int
+        ``outcome.status``: 0 reached the end; 1 stopped at a terminal event; -1 failed
+        (generator raised or returned NaN/inf, step size underflow, ``max_steps``).
+    """
+
+    t: Any
+    y: Any
+    nfev: int
+    outcome: Outcome
+    message: str
+    method: str = ""
+    sol: Any = None
+    t_events: list | None = None
+    y_events: list | None = None
+    n_steps: int = 0
+    n_rejected: int = 0
+
+    def __repr__(self):
+        return (f"{type(self).__name__}(method={self.method!r}, success={self.success}, "
+                f"steps={self.n_steps}, nfev={self.nfev}, t=[{self.t[0]:g} .. {self.t[-1]:g}], "
+                f"message={self.message!r})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class EnsembleSolution(Ended):
+    """Result of :func:`lieflow.solve_ensemble`.
+
+    Attributes
+    ----------
+    t : (K,) array
+        Times of the stored states: every step (``save="all"``) or ``(t0, t_end)``
+        (``save="final"``).
+    y : (K, N, *point_shape) array
+        States, time first, then trajectories.
+    nfev : int
+        Generator evaluations per trajectory.
+    outcome : Outcome
+    message : str
+    method, backend : str
+    success, status : bool, int
+        As for :class:`Solution`: status 0 reached ``t1``; -1 failed (a trajectory
+        became NaN/inf, or the generator raised): the steps before the failing one are
+        kept.
+    """
+
+    t: Any
+    y: Any
+    nfev: int
+    outcome: Outcome
+    message: str
+    method: str = ""
+    backend: str = "numpy"
+
+    def __repr__(self):
+        return (f"EnsembleSolution(method={self.method!r}, backend={self.backend!r}, "
+                f"trajectories={self.y.shape[1]}, stored={len(self.t)}, success={self.success}, "
+                f"message={self.message!r})")

@@ -1,0 +1,112 @@
+"""Checks of the solvers' arguments, shared by every driver and backend.
+
+Each check returns the value in the form the drivers use (floats, an array, a list) or
+raises ``ValueError``/``TypeError`` with a message that says what is wrong and what to
+do. Nothing here integrates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .actions import Action, as_action
+
+#: The backends of :func:`lieflow.solve`, :func:`lieflow.solve_second_order` and
+#: :func:`lieflow.solve_ensemble`.
+BACKENDS = ("numpy", "jax")
+
+
+def is_jax_array(x) -> bool:
+    """True for a JAX array or tracer, without importing JAX."""
+    return type(x).__module__.startswith("jax")
+
+
+def resolve_backend(backend, *arrays) -> str:
+    """``"numpy"`` or ``"jax"``: ``backend`` checked, or, when None, ``"jax"`` if any of
+    ``arrays`` (the initial values) is a JAX array."""
+    if backend is None:
+        return "jax" if any(is_jax_array(a) for a in arrays) else "numpy"
+    if backend not in BACKENDS:
+        raise ValueError(f"backend must be one of {BACKENDS} (or None: JAX when y0 is a JAX "
+                         f"array); got {backend!r}")
+    return backend
+
+
+def check_span(t_span) -> tuple[float, float]:
+    """``(t0, t1)`` as finite floats."""
+    try:
+        t0, t1 = (float(v) for v in t_span)
+    except (TypeError, ValueError):
+        raise ValueError(f"t_span must be a pair (t0, t1) of real numbers; got {t_span!r}") from None
+    if not (math.isfinite(t0) and math.isfinite(t1)):
+        raise ValueError(f"t_span must be finite; got {t_span!r}")
+    return t0, t1
+
+
+def check_positive(value, what: str) -> float:
+    """``value`` as a float > 0 (``inf`` allowed)."""
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{what} must be a positive number; got {value!r}") from None
+    if math.isnan(value) or value <= 0:
+        raise ValueError(f"{what} must be positive (its sign follows t_span); got {what} = {value!r}")
+    return value
+
+
+def check_step(h, what: str = "step h") -> float:
+    """A step size: a positive, finite float."""
+    h = check_positive(h, what)
+    if not math.isfinite(h):
+        raise ValueError(f"{what} must be finite; got {h!r}")
+    return h
+
+
+def check_count(n, what: str) -> int:
+    """A positive Python or NumPy int (not a bool), as ``int``."""
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+        raise ValueError(f"{what} must be a positive int; got {n!r}")
+    return int(n)
+
+
+def check_callable(fn, what: str, signature: str):
+    """``fn`` if callable, else a ``TypeError`` that shows the expected ``signature``."""
+    if not callable(fn):
+        raise TypeError(f"{what} must be callable as {signature}; got {fn!r}")
+    return fn
+
+
+def check_action(action) -> Action:
+    """The :class:`~lieflow.actions.Action` of a solve; None gets an example."""
+    if action is None:
+        raise ValueError("give the action, e.g. action=lf.LeftAction(lf.SO3) for y' = hat(xi) y")
+    return as_action(action)
+
+
+def check_t_eval(t_eval, t0: float, t1: float):
+    """``t_eval`` as a sorted (in the direction of integration) 1-d float array within
+    ``[t0, t1]``, or None."""
+    if t_eval is None:
+        return None
+    t_eval = np.atleast_1d(np.asarray(t_eval, dtype=float))
+    if t_eval.ndim != 1 or not np.all(np.isfinite(t_eval)):
+        raise ValueError("t_eval must be a 1-d array of finite times")
+    lo, hi = min(t0, t1), max(t0, t1)
+    if np.any(t_eval < lo) or np.any(t_eval > hi):
+        raise ValueError(f"t_eval must lie within t_span ({t0:g}, {t1:g})")
+    direction = 1.0 if t1 >= t0 else -1.0
+    if np.any(direction * np.diff(t_eval) < 0):
+        raise ValueError("t_eval must be sorted in the direction of integration")
+    return t_eval
+
+
+def event_list(events) -> list:
+    """``events`` (None, one callable, or a list) as a list of callables."""
+    if events is None:
+        return []
+    events = list(events) if isinstance(events, (list, tuple)) else [events]
+    for ev in events:
+        check_callable(ev, "events", "event(t, y) -> float")
+    return events
