@@ -20,10 +20,10 @@ demo: $(STAMP)
 	@echo "Figure 1 files: $(CURDIR)/results/figure1.png, figure1.csv, figure1.json"
 
 bench: $(STAMP)
-	$(PY) benchmarks/example23.py
-	$(PY) benchmarks/second_order.py
-	$(PY) benchmarks/adaptive.py
-	$(PY) benchmarks/compiled.py
+	$(PY) -m benchmarks.example23
+	$(PY) -m benchmarks.second_order
+	$(PY) -m benchmarks.adaptive
+	$(PY) -m benchmarks.compiled
 
 clean:
 	rm -rf $(VENV) results

@@ -6,7 +6,7 @@ rtol = atol = 1e-13:
 * Example 23 on SO(3) (:mod:`lieflow.examples.example23`, t in [0, 10]); error
   ``example23.error``, the angle of ``R_ref^T R``;
 * the multirotor on SE(3) (:mod:`lieflow.examples.multirotor`, t in [0, 15], as in
-  ``benchmarks/second_order.py``); error ``max(attitude ||log(R_ref^T R)||, position
+  ``benchmarks.second_order``); error ``max(attitude ||log(R_ref^T R)||, position
   ||p - p_ref||)``.
 
 Each solver runs at rtol = atol in ``TOLS`` (1e-4 .. 1e-12; the low-order ``cf43`` and
@@ -23,14 +23,14 @@ their tails would cost most of the run):
   ``variable_time_step = True`` and the coefficient sets ``RKDP54_7M`` (Dormand-Prince
   5(4)), ``RKF45a`` and ``RKF45b`` (Fehlberg 4(5)), ``reltol = abstol = tol``, other
   ``IVPOptions`` at their defaults. Example 23: the same field
-  (``example23.LielabField``). Multirotor: lielab's left action on
+  (``benchmarks._harness.LielabField``). Multirotor: lielab's left action on
   ``CompositeManifold([SE(3), RN(6)])`` (a direct product) with the spatial velocity
   ``Ad_g w`` as generator of ``g`` (``hat(Ad_g w) g = g hat(w)``) and ``accel`` for ``w``.
 
 Columns: accepted steps, rejected steps (lieflow only), generator evaluations ``nfev``
 (``accel`` calls on the multirotor), error, distance of the final rotation from SO(3)
-(``|det R - 1|`` and ``||R^T R - I||``), best-of-``REPEATS`` wall time (round-robin, the
-helpers of ``benchmarks/example23.py``) and microseconds per evaluation.
+(``|det R - 1|`` and ``||R^T R - I||``), best-of-``REPEATS`` wall time (round-robin,
+``benchmarks._harness.measure``) and microseconds per evaluation.
 
 Targets, per problem, from this run: at error 1e-8 (log(nfev) linear in log(error)
 between the two runs that bracket it), lieflow's best adaptive method needs no more
@@ -38,32 +38,24 @@ generator evaluations than SciPy's DOP853 and no more than lielab's best. Also p
 wall time at 1e-8 (same interpolation on the measured seconds) and the largest distance
 from SO(3) of each solver's final rotations.
 
-Run ``python benchmarks/adaptive.py``; the table is printed and everything is written to
-``benchmarks/results/adaptive.json``.
+Run ``python -m benchmarks.adaptive [--quick]`` from the repository root; the table is
+printed and everything is written to ``benchmarks/results/adaptive.json`` (``--quick``:
+every other tolerance, one round, to ``adaptive_quick.json``).
 """
 
 from __future__ import annotations
 
-import sys
-import time
-from pathlib import Path
-
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-if str(HERE) not in sys.path:  # the helpers of benchmarks/example23.py
-    sys.path.insert(0, str(HERE))
+import lieflow as lf
+from lieflow.examples import example23 as ex
+from lieflow.examples import multirotor as mr
 
-from example23 import (LielabField, checked, guarded_lielab_jobs, machine, measure,  # noqa: E402
-                       scipy_run, time_to_error, write_results)
-
-import lieflow as lf  # noqa: E402
-from lieflow.examples import example23 as ex  # noqa: E402
-from lieflow.examples import multirotor as mr  # noqa: E402
-from lieflow.second_order import solve_embedded  # noqa: E402
+from ._harness import (MULTIROTOR_T1 as MR_T1, TARGET_ERROR, Run, cost_at_error, guarded_lielab_jobs,
+                       job, lielab_example23, lielab_options, lielab_runner, measure, parse_args,
+                       scipy_example23, scipy_example23_final, scipy_multirotor)
 
 TOLS = (1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12)
-MR_T1 = 15.0  # hover, turn entry and 10 s of climbing turn (as benchmarks/second_order.py)
 LIEFLOW_METHODS = ("rkmk45", "rkmk87", "cf43", "rkmk23")
 #: (problem, method) -> the smallest tolerance run; each still brackets error 1e-8
 SKIP_BELOW = {("example23", "cf43"): 1e-10, ("example23", "rkmk23"): 1e-10,
@@ -73,19 +65,14 @@ MR_FORMULATIONS = {"rkmk45": ("semidirect", "direct"), "rkmk87": ("semidirect", 
 SCIPY_METHODS = ("RK45", "DOP853")
 LIELAB_COEFFICIENTS = ("RKDP54_7M", "RKF45a", "RKF45b")
 REPEATS = 3
-TARGET_ERROR = 1e-8
-RESULTS = HERE / "results" / "adaptive.json"
+#: --quick: every other tolerance (still bracketing 1e-8), one round
+QUICK = {"tols": TOLS[::2], "repeats": 1}
 
 
-def tolerances(problem, method):
+def tolerances(problem, method, tols):
+    """The tolerances of ``tols`` that ``method`` runs on ``problem`` (see ``SKIP_BELOW``)."""
     floor = SKIP_BELOW.get((problem, method), 0.0)
-    return [tol for tol in TOLS if tol >= floor]
-
-
-def rotation_defects(R):
-    """``(|det R - 1|, ||R^T R - I||)`` of a 3 x 3 matrix."""
-    R = np.asarray(R, dtype=float)
-    return float(abs(np.linalg.det(R) - 1.0)), float(np.linalg.norm(R.T @ R - np.eye(3)))
+    return [tol for tol in tols if tol >= floor]
 
 
 def row(problem, solver, method, formulation, tol, steps, rejected, nfev, errors, R, seconds,
@@ -96,7 +83,7 @@ def row(problem, solver, method, formulation, tol, steps, rejected, nfev, errors
         error = max(attitude, position)
     else:
         attitude, position, error = float(errors), None, float(errors)
-    det, orth = rotation_defects(R)
+    det, orth = (float(d) for d in ex.orthogonality(np.asarray(R, dtype=float)))
     return {"problem": problem, "solver": solver, "method": method, "formulation": formulation,
             "tol": tol, "steps": int(steps), "rejected": rejected, "nfev": int(nfev),
             "error": error, "error_attitude": attitude, "error_position": position,
@@ -106,58 +93,48 @@ def row(problem, solver, method, formulation, tol, steps, rejected, nfev, errors
 
 # --- Example 23 ------------------------------------------------------------------------
 
+def ex23_row(solver, method, formulation, tol, steps, rejected, nfev, R, seconds):
+    """One Example 23 run: the final rotation ``R`` against the reference."""
+    return row("example23", solver, method, formulation, tol, steps, rejected, nfev,
+               ex.error(ex.reference(), R), R, seconds)
+
+
 def ex23_lieflow_job(method, tol):
-    def run():
-        return lf.solve(ex.generator, ex.Y0, (0.0, ex.T1), method=method, action=ex.ACTION,
-                        rtol=tol, atol=tol)
-
-    def finish(sol, seconds):
-        checked(sol, f"lieflow {method} tol={tol}")
-        R = sol.y[-1]
-        return row("example23", "lieflow", method, "SO(3)", tol, sol.n_steps, sol.n_rejected,
-                   sol.nfev, ex.error(ex.reference(), R), R, seconds)
-
-    return run, finish
+    """``lf.solve`` with adaptive steps at ``rtol = atol = tol``: a job for :func:`measure`."""
+    return job(lambda: lf.solve(ex.generator, ex.Y0, (0.0, ex.T1), method=method, action=ex.ACTION,
+                                rtol=tol, atol=tol),
+               f"lieflow {method} tol={tol}",
+               lambda sol, seconds: ex23_row("lieflow", method, "SO(3)", tol, sol.n_steps, sol.n_rejected,
+                                             sol.nfev, sol.y[-1], seconds))
 
 
 def ex23_scipy_job(method, tol):
-    def run():
-        return scipy_run(method, tol)
-
-    def finish(sol, seconds):
-        checked(sol, f"scipy {method} tol={tol}")
-        R = sol.y[:, -1].reshape(3, 3)
-        return row("example23", "scipy", method, "embedded", tol, len(sol.t) - 1, None, sol.nfev,
-                   ex.error(ex.reference(), R), R, seconds)
-
-    return run, finish
+    """SciPy on the embedding at ``rtol = atol = tol``: a job for :func:`measure`."""
+    return job(lambda: scipy_example23(method, tol), f"scipy {method} tol={tol}",
+               lambda sol, seconds: ex23_row("scipy", method, "embedded", tol, len(sol.t) - 1, None,
+                                             sol.nfev, scipy_example23_final(sol), seconds))
 
 
 # --- multirotor ------------------------------------------------------------------------
 
+def mr_row(solver, method, formulation, tol, sol, rejected, reference, seconds):
+    """One multirotor run: the final pose of ``sol`` against the reference's."""
+    return row("multirotor", solver, method, formulation, tol, sol.n_steps, rejected, sol.nfev,
+               mr.pose_error(reference.g[-1], sol.g[-1]), sol.g[-1, :3, :3], seconds)
+
+
 def mr_lieflow_job(method, formulation, tol, reference):
-    def run():
-        return mr.run(method, None, MR_T1, formulation, rtol=tol, atol=tol)
-
-    def finish(sol, seconds):
-        checked(sol, f"lieflow {method} {formulation} tol={tol}")
-        return row("multirotor", "lieflow", method, formulation, tol, sol.n_steps, sol.n_rejected,
-                   sol.nfev, mr.pose_error(reference.g[-1], sol.g[-1]), sol.g[-1, :3, :3], seconds)
-
-    return run, finish
+    """``lf.solve_second_order`` with adaptive steps: a job for :func:`measure`."""
+    return job(lambda: mr.run(method, None, MR_T1, formulation, rtol=tol, atol=tol),
+               f"lieflow {method} {formulation} tol={tol}",
+               lambda sol, seconds: mr_row("lieflow", method, formulation, tol, sol, sol.n_rejected,
+                                           reference, seconds))
 
 
 def mr_scipy_job(method, tol, reference):
-    def run():
-        return solve_embedded(mr.accel, mr.Q0, mr.V0, (0.0, MR_T1), mr.SE3, method=method,
-                              rtol=tol, atol=tol)
-
-    def finish(sol, seconds):
-        checked(sol, f"scipy {method} tol={tol}")
-        return row("multirotor", "scipy", method, "embedded", tol, sol.n_steps, None, sol.nfev,
-                   mr.pose_error(reference.g[-1], sol.g[-1]), sol.g[-1, :3, :3], seconds)
-
-    return run, finish
+    """SciPy on the embedding at ``rtol = atol = tol``: a job for :func:`measure`."""
+    return job(lambda: scipy_multirotor(method, tol, MR_T1), f"scipy {method} tol={tol}",
+               lambda sol, seconds: mr_row("scipy", method, "embedded", tol, sol, None, reference, seconds))
 
 
 # --- lielab ------------------------------------------------------------------------------
@@ -181,37 +158,20 @@ class LielabMultirotorField:
         return self.algebra([self.se.from_vector(mr.SE3.Ad(g, w)), self.rn.from_vector(a)])
 
 
-def lielab_options(lielab, coefficients, tol):
-    """lielab's adaptive RKMK: ``MuntheKaas``, variable steps, the given tableau and tolerance."""
-    integrate = lielab.integrate
-    options = integrate.IVPOptions()
-    options.method = integrate.IVPMethod.MuntheKaas
-    options.coefficients = getattr(integrate.RungeKuttaCoefficients, coefficients)
-    options.variable_time_step = True
-    options.reltol = tol
-    options.abstol = tol
-    return options
+def lielab_multirotor(lielab):
+    """The multirotor for lielab: ``(field, y0, span)`` (a :class:`LielabMultirotorField`)."""
+    domain = lielab.domain
+    y0 = domain.CompositeManifold([domain.SE(mr.Q0), domain.RN.from_vector(mr.V0)])
+    return LielabMultirotorField(lielab), y0, (0.0, MR_T1)
 
 
 def lielab_job(lielab, problem, coefficients, tol, reference):
-    domain = lielab.domain
-    if problem == "example23":
-        field = LielabField(lielab)
-        y0 = domain.CompositeManifold([domain.SO(ex.Y0)])
-        span = [0.0, ex.T1]
-    else:
-        field = LielabMultirotorField(lielab)
-        y0 = domain.CompositeManifold([domain.SE(mr.Q0), domain.RN.from_vector(mr.V0)])
-        span = [0.0, MR_T1]
-    system = lielab.integrate.HomogeneousIVPSystem(field)
-    options = lielab_options(lielab, coefficients, tol)
+    """lielab's adaptive RKMK with ``coefficients`` at ``reltol = abstol = tol``: a
+    ``(run, finish)`` pair."""
+    problem_setup = lielab_example23 if problem == "example23" else lielab_multirotor
+    field, y0, span = problem_setup(lielab)
 
-    def run():
-        field.nfev = 0
-        return lielab.integrate.solve_ivp(system, span, y0, options)
-
-    def finish(sol, seconds):
-        checked(sol, f"lielab {coefficients} tol={tol}")
+    def result(sol, seconds):
         message = str(sol.message)
         if "tolerance" in message.lower():  # lielab accepts steps at dt_min and says so
             raise RuntimeError(f"lielab {problem} {coefficients} tol={tol}: {message}")
@@ -223,17 +183,18 @@ def lielab_job(lielab, problem, coefficients, tol, reference):
         return row(problem, "lielab", coefficients, "SE(3) x R^6", tol, steps, None, field.nfev,
                    mr.pose_error(reference.g[-1], final), final[:3, :3], seconds, message)
 
-    return run, finish
+    return job(lielab_runner(lielab, field, y0, span, lielab_options(lielab, coefficients, tol=tol)),
+               f"lielab {coefficients} tol={tol}", result)
 
 
-def lielab_jobs(reference):
+def lielab_jobs(reference, tols):
     """``(jobs, None)``, or ``([], reason)`` when lielab is absent or cannot run the problems."""
     def build(lielab):
         return [lielab_job(lielab, problem, c, tol, reference)
-                for problem in ("example23", "multirotor") for c in LIELAB_COEFFICIENTS for tol in TOLS]
+                for problem in ("example23", "multirotor") for c in LIELAB_COEFFICIENTS for tol in tols]
 
     # a trial run of each problem's first job
-    return guarded_lielab_jobs(build, lambda jobs: (jobs[0], jobs[len(LIELAB_COEFFICIENTS) * len(TOLS)]))
+    return guarded_lielab_jobs(build, lambda jobs: (jobs[0], jobs[len(LIELAB_COEFFICIENTS) * len(tols)]))
 
 
 # --- evaluation --------------------------------------------------------------------------
@@ -252,8 +213,9 @@ def groups(rows, problem):
 
 def at_error(runs, key, target=TARGET_ERROR):
     """``key`` (``"nfev"`` or ``"seconds"``) at error ``target``: log-log interpolation between
-    the two runs that bracket it (``example23.time_to_error``); ``None`` if none do."""
-    return time_to_error([{"error": r["error"], "seconds": r[key]} for r in runs], target=target)
+    the two runs that bracket it (:func:`benchmarks._harness.cost_at_error`); ``None`` if
+    none do."""
+    return cost_at_error(((r["error"], r[key]) for r in runs), target)
 
 
 def evaluate(rows, problem, lielab_reason):
@@ -281,28 +243,39 @@ def evaluate(rows, problem, lielab_reason):
         return {"against": other_label, "nfev": other["nfev"], "seconds": other["seconds"],
                 "ratio": ratio, "met": ratio <= 1.0}
 
-    defects = {}
-    for solver in ("lieflow", "scipy", "lielab"):
-        rs = [r for r in rows if r["problem"] == problem and r["solver"] == solver]
-        if rs:
-            defects[solver] = {"max_det_defect": max(r["det_defect"] for r in rs),
-                               "max_orth_defect": max(r["orth_defect"] for r in rs),
-                               "min_orth_defect": min(r["orth_defect"] for r in rs)}
-    # the distance from SO(3) where it matters: the cheapest run that reaches the target
-    at_target = {}
-    for label in (ours, "scipy DOP853", "scipy RK45", theirs):
-        reached = [r for r in by_label.get(label, []) if r["error"] <= TARGET_ERROR]
-        if reached:
-            r = min(reached, key=lambda r: r["nfev"])
-            at_target[label] = {"tol": r["tol"], "error": r["error"], "nfev": r["nfev"],
-                                "det_defect": r["det_defect"], "orth_defect": r["orth_defect"]}
     return {"error": TARGET_ERROR, "cost_at_error": cost,
             "best_lieflow": {"label": ours, **(ours_cost or {})},
             "fastest_lieflow": {"label": fastest, **(fastest_cost or {})},
             "vs_dop853": compare("scipy DOP853", dop),
             "vs_lielab": compare(theirs, theirs_cost) if lielab_reason is None
             else {"skipped": lielab_reason},
-            "defects": defects, "defects_at_target": at_target}
+            "defects": rotation_defects(rows, problem),
+            "defects_at_target": defects_at_target(by_label, (ours, "scipy DOP853", "scipy RK45", theirs))}
+
+
+def rotation_defects(rows, problem):
+    """The distance from SO(3) of each solver's final rotations over all tolerances."""
+    out = {}
+    for solver in ("lieflow", "scipy", "lielab"):
+        rs = [r for r in rows if r["problem"] == problem and r["solver"] == solver]
+        if rs:
+            out[solver] = {"max_det_defect": max(r["det_defect"] for r in rs),
+                           "max_orth_defect": max(r["orth_defect"] for r in rs),
+                           "min_orth_defect": min(r["orth_defect"] for r in rs)}
+    return out
+
+
+def defects_at_target(by_label, labels):
+    """The distance from SO(3) where it matters: per label, the cheapest run that reaches
+    ``TARGET_ERROR``."""
+    out = {}
+    for label in labels:
+        reached = [r for r in by_label.get(label, []) if r["error"] <= TARGET_ERROR]
+        if reached:
+            r = min(reached, key=lambda r: r["nfev"])
+            out[label] = {"tol": r["tol"], "error": r["error"], "nfev": r["nfev"],
+                          "det_defect": r["det_defect"], "orth_defect": r["orth_defect"]}
+    return out
 
 
 def lielab_check(rows, problem):
@@ -319,6 +292,7 @@ def lielab_check(rows, problem):
 # --- output --------------------------------------------------------------------------------
 
 def print_table(rows, problem):
+    """All runs of ``problem``, one block per solver, method and formulation."""
     header = (f"{'solver':<8} {'method':<10} {'formulation':<11} {'tol':>6} {'steps':>6} {'rej':>4} "
               f"{'nfev':>6} {'error':>9} {'|det-1|':>8} {'|RtR-I|':>8} {'seconds':>8} {'us/nfev':>8}")
     print(header + "\n" + "-" * len(header))
@@ -332,10 +306,12 @@ def print_table(rows, problem):
 
 
 def fmt(value, spec):
+    """``value`` formatted, or ``"not bracketed"`` for ``None``."""
     return "not bracketed" if value is None else format(value, spec)
 
 
 def print_targets(problem, result, check):
+    """The cost of every solver at ``TARGET_ERROR``, the targets and the defects."""
     print(f"[{problem}] cost at error {result['error']:g} (log-log interpolation between bracketing runs):")
     for label, c in result["cost_at_error"].items():
         nfev = fmt(c["nfev"], ".0f")
@@ -361,6 +337,11 @@ def print_targets(problem, result, check):
     if "skipped" not in result["vs_lielab"] and result["vs_lielab"].get("seconds") is not None:
         line += f", {result['vs_lielab']['against']} {result['vs_lielab']['seconds']:.4f} s"
     print(line)
+    print_defects(result, check)
+
+
+def print_defects(result, check):
+    """The distance from SO(3) of the final rotations, and lielab's check."""
     for label, d in result["defects_at_target"].items():
         print(f"  on SO(3), cheapest run with error <= {result['error']:g}: {label:<26} tol {d['tol']:.0e}: "
               f"|det R - 1| {d['det_defect']:.1e}, ||R^T R - I|| {d['orth_defect']:.1e}")
@@ -371,38 +352,42 @@ def print_targets(problem, result, check):
         print(f"  lielab {c} final state vs reference at tol {v['tol']:g}: error {v['error']:.1e}")
 
 
-def main():
-    start = time.perf_counter()
-    info = machine()
-    print(f"adaptive steps, work-precision: Example 23 (SO(3), t in [0, {ex.T1:g}]) and the multirotor "
-          f"(SE(3), t in [0, {MR_T1:g}]); best of {REPEATS} runs each")
-    print(", ".join(f"{k}: {v}" for k, v in info.items()), "\n")
+def jobs(tols, mr_reference):
+    """lieflow's and SciPy's jobs on both problems at the tolerances ``tols``."""
+    out = [ex23_lieflow_job(m, tol) for m in LIEFLOW_METHODS for tol in tolerances("example23", m, tols)]
+    out += [ex23_scipy_job(m, tol) for m in SCIPY_METHODS for tol in tols]
+    out += [mr_lieflow_job(m, f, tol, mr_reference) for m in LIEFLOW_METHODS for f in MR_FORMULATIONS[m]
+            for tol in tolerances("multirotor", m, tols)]
+    out += [mr_scipy_job(m, tol, mr_reference) for m in SCIPY_METHODS for tol in tols]
+    return out
+
+
+def main(argv=None):
+    """Run the benchmark: both tables, the targets per problem and the results file."""
+    args = parse_args("adaptive", __doc__, argv)
+    tols, repeats = (QUICK["tols"], QUICK["repeats"]) if args.quick else (TOLS, REPEATS)
+    run = Run("adaptive", f"adaptive steps, work-precision: Example 23 (SO(3), t in [0, {ex.T1:g}]) and "
+              f"the multirotor (SE(3), t in [0, {MR_T1:g}]); best of {repeats} runs each", args.quick)
     ex.reference()  # cached: not part of any timing
     mr_reference = mr.reference_solution(MR_T1)
-    lielab, lielab_reason = lielab_jobs(mr_reference)
-    jobs = [ex23_lieflow_job(m, tol) for m in LIEFLOW_METHODS for tol in tolerances("example23", m)]
-    jobs += [ex23_scipy_job(m, tol) for m in SCIPY_METHODS for tol in TOLS]
-    jobs += [mr_lieflow_job(m, f, tol, mr_reference) for m in LIEFLOW_METHODS for f in MR_FORMULATIONS[m]
-             for tol in tolerances("multirotor", m)]
-    jobs += [mr_scipy_job(m, tol, mr_reference) for m in SCIPY_METHODS for tol in TOLS]
-    rows = measure(jobs + lielab, REPEATS)
+    lielab, lielab_reason = lielab_jobs(mr_reference, tols)
+    rows = measure(jobs(tols, mr_reference) + lielab, repeats)
     rows.sort(key=lambda r: r["problem"] != "example23")  # stable: table order within a problem
-    results = {}
     for problem in ("example23", "multirotor"):
         print(f"== {problem} ==")
         print_table(rows, problem)
     if lielab_reason is not None:
         print(f"lielab: skipped: {lielab_reason}\n")
+    results = {}
     for problem in ("example23", "multirotor"):
         results[problem] = evaluate(rows, problem, lielab_reason)
         check = lielab_check(rows, problem)
         results[problem]["lielab_check"] = check
         print_targets(problem, results[problem], check)
         print()
-    write_results(RESULTS, info, start, {
-        "repeats": REPEATS, "tols": TOLS,
-        "skip_below": {f"{p} {m}": t for (p, m), t in SKIP_BELOW.items()},
-        "multirotor_t1": MR_T1, "rows": rows, "targets": results})
+    run.finish({"repeats": repeats, "tols": tols,
+                "skip_below": {f"{p} {m}": t for (p, m), t in SKIP_BELOW.items()},
+                "multirotor_t1": MR_T1, "rows": rows, "targets": results})
 
 
 if __name__ == "__main__":

@@ -4,18 +4,19 @@ Measured (``time.perf_counter`` after ``jax.block_until_ready``; best of ``REPEA
 runs; process CPU time alongside, which other work on the machine inflates less):
 
 1. single trajectory, ``rkmk4``, h = 1e-3 over t in [0, 10] (10^4 steps) with
-   ``lieflow.compiled.integrate``: microseconds per step after compilation, and the
+   ``lf.integrate``: microseconds per step after compilation, and the
    compile time (first call minus a warm call) separately, for ``unroll`` 1, 2, 4 and for
    two transcriptions of the generator (below);
 2. ``rkmk4_opt`` and the extrinsic ``rk4``, compiled, at step counts around error 1e-8:
    wall time to reach 1e-8 (log-log interpolation between the bracketing runs, as in
-   ``benchmarks/example23.py``), and the ratio (target <= 1);
+   ``benchmarks.example23``), and the ratio (target <= 1);
 3. ensembles with ``lieflow.solve_ensemble(..., save="final")``: nanoseconds per
    trajectory-step on the JAX backend for both transcriptions (10^4 trajectories x 1000
    steps, best of ``ENSEMBLE_REPEATS``, split over one CPU device per core; the same on one
    device, 10^4 x 300; the issue's 10^5 x 1000, once after the compiling call, about 20 s
-   each; ``--quick``: 10^5 x 100) and on the NumPy backend (``fused``, 10^4 x 100,
-   10^5 x 20). The script sets
+   each) and on the NumPy backend (``fused``, 10^4 x 100, 10^5 x 20). ``--quick``: the
+   same rows, 10^4 x 300 on all devices at best of 2, 10^5 x 100, NumPy 10^5 x 5.
+   ``benchmarks._harness.jax_runtime`` sets
    ``XLA_FLAGS=--xla_force_host_platform_device_count=<cpus>`` before JAX starts.
 
 Generators (both exactly Example 23's field):
@@ -34,51 +35,42 @@ One more ensemble row uses ``cheap``, a state-dependent field of a few additions
 Example 23), to show lieflow's own cost per trajectory-step; the rest is the field's,
 mostly its float64 sines.
 
-Run ``python benchmarks/compiled.py [--quick]``; results go to
-``benchmarks/results/compiled.json``. About 3 minutes on 2 busy cores (1 with --quick).
+Run ``python -m benchmarks.compiled [--quick]`` from the repository root; results go to
+``benchmarks/results/compiled.json`` (``--quick``: ``compiled_quick.json``). About 3
+minutes on 2 busy cores (under 2 with --quick).
 """
 
 from __future__ import annotations
 
-import math
-import os
-import sys
 import time
-from pathlib import Path
 
-# JAX runs a CPU as one device on one core; one device per core lets the ensemble use
-# them all (solve_ensemble splits the trajectories over the local devices). This must be
-# set before JAX starts.
-if "xla_force_host_platform_device_count" not in os.environ.get("XLA_FLAGS", ""):
-    os.environ["XLA_FLAGS"] = (os.environ.get("XLA_FLAGS", "") +
-                               f" --xla_force_host_platform_device_count={os.cpu_count()}").strip()
+import numpy as np
 
-import numpy as np  # noqa: E402
+# The harness imports lieflow, which imports JAX only on its first compiled call, so JAX
+# is first imported here, after jax_runtime has set XLA_FLAGS for one CPU device per core.
+from ._harness import TARGET_ERROR, Run, best_of, jax_runtime, machine, parse_args, time_to_error
 
-import lieflow as lf  # noqa: E402
-from lieflow import compiled  # noqa: E402
-from lieflow._backend import namespace  # noqa: E402
-from lieflow.ensemble import solve_ensemble  # noqa: E402
-from lieflow.examples import example23 as ex  # noqa: E402
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))  # the helpers of benchmarks/example23.py
-from example23 import machine as base_machine  # noqa: E402
-from example23 import time_to_error, write_results  # noqa: E402
-
-jax = compiled.setup()
+jax = jax_runtime()
 jnp = jax.numpy
+
+import lieflow as lf  # noqa: E402  (after JAX's set-up, though lieflow would not import JAX)
+from lieflow._backend import namespace  # noqa: E402
+from lieflow.examples import example23 as ex  # noqa: E402
 
 REPEATS = 3
 ENSEMBLE_REPEATS = 5  # two devices share the machine with everything else: more tries
-TARGET_ERROR = 1e-8
 TARGET_US_PER_STEP = 2.0
 TARGET_NS_PER_TRAJECTORY_STEP = 200.0
-BIG_STEPS = 1000  # the issue's 10^5 x 1000 (--quick: 100)
-RESULTS = Path(__file__).resolve().parent / "results" / "compiled.json"
+BIG_STEPS = 1000  # the issue's 10^5 x 1000
+#: ensemble sizes (steps) and repeats; --quick keeps every row but shrinks the large ones,
+#: which take most of a full run
+FULL = {"steps": 1000, "big_steps": BIG_STEPS, "numpy_big_steps": 20, "repeats": ENSEMBLE_REPEATS}
+QUICK = {"steps": 300, "big_steps": 100, "numpy_big_steps": 5, "repeats": 2}
 ACTION = lf.LeftAction(lf.SO3)
 
 
 def literal(t, y):
+    """Example 23's field as written (``example23.generator``) in ``jax.numpy``."""
     A = 3.0 * jnp.sin(y - y.T)
     X = A @ y + y.T @ A
     return jnp.stack([X[2, 1], X[0, 2], X[1, 0]])
@@ -105,26 +97,34 @@ def cheap(t, y):
 
 
 def timed(fn, repeats=REPEATS):
-    """(best wall seconds, best CPU seconds, last result) over ``repeats`` calls."""
-    wall = cpu = math.inf
-    out = None
-    for _ in range(repeats):
-        w0, c0 = time.perf_counter(), time.process_time()
-        out = jax.block_until_ready(fn())
-        wall, cpu = min(wall, time.perf_counter() - w0), min(cpu, time.process_time() - c0)
-    return wall, cpu, out
+    """(best wall seconds, best CPU seconds, last result) of ``repeats`` calls, each
+    waited for (JAX dispatches lazily)."""
+    return best_of(fn, repeats, jax.block_until_ready)
+
+
+def fresh(gen):
+    """A new function object computing ``gen``.
+
+    lieflow keeps compiled code per generator; the first call of a fresh one compiles, so
+    the compile time measured is not a cache hit left by an earlier measurement.
+    """
+    def generator(t, y):
+        return gen(t, y)
+
+    return generator
 
 
 def single_trajectory():
+    """Part 1: ``rkmk4``, 10^4 steps, per generator and ``unroll``; compile time apart."""
     n = 10_000
     rows = []
     for name, gen in (("literal", literal), ("fused", fused)):
         for unroll in (1, 2, 4):
-            compiled._CACHE.clear()
+            field = fresh(gen)
 
             def run():
-                return compiled.integrate(gen, ex.Y0, 0.0, ex.T1, n, method="rkmk4", action=ACTION,
-                                          unroll=unroll)
+                return lf.integrate(field, ex.Y0, 0.0, ex.T1, n, method="rkmk4", action=ACTION,
+                                    unroll=unroll)
 
             start = time.perf_counter()
             jax.block_until_ready(run())
@@ -141,12 +141,13 @@ def single_trajectory():
 
 
 def work_precision():
+    """Part 2: compiled ``rkmk4_opt`` and ``rk4`` around error 1e-8; their time ratio there."""
     steps = {"rkmk4_opt": (1000, 1500, 2000, 2500, 3000), "rk4": (2000, 3000, 4000, 5000, 6000)}
     rows = []
     for method, ns in steps.items():
         for n in ns:
             def run():
-                return compiled.integrate(literal, ex.Y0, 0.0, ex.T1, n, method=method,
+                return lf.integrate(literal, ex.Y0, 0.0, ex.T1, n, method=method,
                                           action=ACTION, unroll=2)
 
             jax.block_until_ready(run())  # compile
@@ -163,11 +164,12 @@ def work_precision():
 
 
 def ensemble(backend, n, steps, repeats, gen=fused, devices=None):
+    """One row of part 3: ``n`` trajectories of ``steps`` rkmk4 steps, ``save="final"``."""
     R0s = lf.SO3.exp(0.5 * np.random.default_rng(0).normal(size=(n, 3)))
     extra = {} if backend == "numpy" else {"devices": devices}
 
     def run():
-        return solve_ensemble(gen, R0s, (0.0, 1.0), n_steps=steps, method="rkmk4", action=ACTION,
+        return lf.solve_ensemble(gen, R0s, (0.0, 1.0), n_steps=steps, method="rkmk4", action=ACTION,
                               backend=backend, save="final", **extra).y
 
     jax.block_until_ready(run())  # compile (JAX) / warm up (NumPy)
@@ -183,38 +185,31 @@ def ensemble(backend, n, steps, repeats, gen=fused, devices=None):
     return row
 
 
-def machine():
-    """:func:`example23.machine` with the JAX version, devices and precision."""
-    import jaxlib
-    return dict(base_machine(), jax=jax.__version__, jaxlib=jaxlib.__version__,
-                jax_devices=[str(d) for d in jax.devices()], x64=bool(jax.config.jax_enable_x64))
-
-
-def main(quick=False):
-    start = time.perf_counter()
-    info = machine()
-    print(f"JAX {info['jax']} on {info['jax_devices']}, {info['cpus']} CPUs, "
-          f"load average {info['load_average']}")
-    print("1. single trajectory, Example 23, rkmk4, 10^4 steps")
-    single = single_trajectory()
-    print("2. time to error 1e-8, compiled rkmk4_opt vs rk4 (unroll 2)")
-    wp_rows, wp = work_precision()
-    print("3. ensembles, rkmk4 (save='final')")
+def ensembles(sizes):
+    """Part 3: the ensemble rows, JAX (all devices, one device, 10^5) and NumPy; ``sizes``:
+    :data:`FULL` or :data:`QUICK`."""
     one = jax.local_devices()[:1]
-    ens = [row for gen in (fused, literal) for row in (
-               ensemble("jax", 10_000, 1000, ENSEMBLE_REPEATS, gen=gen),
-               ensemble("jax", 10_000, 300, REPEATS, gen=gen, devices=one),
-               ensemble("jax", 100_000, 100 if quick else BIG_STEPS, 1, gen=gen))]
-    ens += [ensemble("jax", 10_000, 300, ENSEMBLE_REPEATS, gen=cheap),
-            ensemble("numpy", 10_000, 100, REPEATS), ensemble("numpy", 100_000, 20, 1)]
-    best_single = min(single, key=lambda r: r["us_per_step"])
+    rows = [row for gen in (fused, literal) for row in (
+                ensemble("jax", 10_000, sizes["steps"], sizes["repeats"], gen=gen),
+                ensemble("jax", 10_000, 300, REPEATS, gen=gen, devices=one),
+                ensemble("jax", 100_000, sizes["big_steps"], 1, gen=gen))]
+    return rows + [ensemble("jax", 10_000, 300, sizes["repeats"], gen=cheap),
+                   ensemble("numpy", 10_000, 100, REPEATS),
+                   ensemble("numpy", 100_000, sizes["numpy_big_steps"], 1)]
+
+
+def fastest(rows, key):
+    """The row of ``rows`` with the smallest ``key``."""
+    return min(rows, key=lambda r: r[key])
+
+
+def summarise(single, wp, ens):
+    """The best of each part, against its target."""
+    best_single = fastest(single, "us_per_step")
     example23_jax = [r for r in ens if r["backend"] == "jax" and r["generator"] != "cheap"]
-    best_jax = min(example23_jax, key=lambda r: r["ns_per_trajectory_step"])
-    best_jax_one = min((r for r in example23_jax if r["devices"] == 1),
-                       key=lambda r: r["ns_per_trajectory_step"])
-    best_numpy = min((r for r in ens if r["backend"] == "numpy"),
-                     key=lambda r: r["ns_per_trajectory_step"])
-    summary = {
+    best_jax = fastest(example23_jax, "ns_per_trajectory_step")
+    best_numpy = fastest([r for r in ens if r["backend"] == "numpy"], "ns_per_trajectory_step")
+    return {
         "single_us_per_step": best_single["us_per_step"], "single_setting": best_single,
         "single_target_us": TARGET_US_PER_STEP,
         "compile_s": {f"{r['generator']}/unroll{r['unroll']}": r["compile_s"] for r in single},
@@ -222,34 +217,55 @@ def main(quick=False):
         "ensemble_jax_ns": best_jax["ns_per_trajectory_step"],
         "ensemble_jax_devices": best_jax["devices"],
         "ensemble_jax_generator": best_jax["generator"],
-        "ensemble_jax_one_device_ns": best_jax_one["ns_per_trajectory_step"],
+        "ensemble_jax_one_device_ns": fastest([r for r in example23_jax if r["devices"] == 1],
+                                              "ns_per_trajectory_step")["ns_per_trajectory_step"],
         "ensemble_jax_cheap_field_ns": next(r["ns_per_trajectory_step"] for r in ens
                                             if r["generator"] == "cheap"),
         "ensemble_numpy_ns": best_numpy["ns_per_trajectory_step"],
         "ensemble_speedup": best_numpy["ns_per_trajectory_step"] / best_jax["ns_per_trajectory_step"],
         "ensemble_target_ns": TARGET_NS_PER_TRAJECTORY_STEP,
-        "ensemble_1e5": min((r for r in example23_jax if r["trajectories"] == 100_000),
-                            key=lambda r: r["ns_per_trajectory_step"]),
+        "ensemble_1e5": fastest([r for r in example23_jax if r["trajectories"] == 100_000],
+                                "ns_per_trajectory_step"),
     }
-    big = summary["ensemble_1e5"]
+
+
+def print_summary(summary):
+    """The summary's figures against their targets."""
+    best_single, wp, big = summary["single_setting"], summary["time_to_error"], summary["ensemble_1e5"]
     print(f"\nsingle trajectory: {summary['single_us_per_step']:.2f} us/step "
           f"(target <= {TARGET_US_PER_STEP}; {best_single['generator']}, unroll "
           f"{best_single['unroll']})")
     if wp["ratio"] is not None:
         print(f"time to 1e-8: rkmk4_opt {1e3 * wp['rkmk4_opt_s']:.2f} ms, rk4 {1e3 * wp['rk4_s']:.2f} "
               f"ms, ratio {wp['ratio']:.2f} (target <= 1)")
-    print(f"ensemble: JAX {summary['ensemble_jax_ns']:.0f} ns ({best_jax['generator']}, "
-          f"{best_jax['devices']} devices; one: "
+    print(f"ensemble: JAX {summary['ensemble_jax_ns']:.0f} ns ({summary['ensemble_jax_generator']}, "
+          f"{summary['ensemble_jax_devices']} devices; one: "
           f"{summary['ensemble_jax_one_device_ns']:.0f}; cheap field, lieflow's part: "
           f"{summary['ensemble_jax_cheap_field_ns']:.0f}), NumPy {summary['ensemble_numpy_ns']:.0f} "
           f"ns per trajectory-step (target <= {TARGET_NS_PER_TRAJECTORY_STEP:.0f}); 10^5 x "
           f"{big['steps']}: {big['ns_per_trajectory_step']:.0f} ns ({big['generator']}, "
           f"{big['seconds']:.1f} s)")
+
+
+def main(argv=None):
+    """Run the benchmark's three parts, print the summary and write the results file."""
+    args = parse_args("compiled", __doc__, argv)
+    info = machine(jax)
+    run = Run("compiled", f"the compiled path: JAX {info['jax']} on {info['jax_devices']}, "
+              f"{info['cpus']} CPUs", args.quick, info)
+    print("1. single trajectory, Example 23, rkmk4, 10^4 steps")
+    single = single_trajectory()
+    print("2. time to error 1e-8, compiled rkmk4_opt vs rk4 (unroll 2)")
+    wp_rows, wp = work_precision()
+    print("3. ensembles, rkmk4 (save='final')")
+    ens = ensembles(QUICK if args.quick else FULL)
+    summary = summarise(single, wp, ens)
+    print_summary(summary)
     result = {"repeats": REPEATS, "single": single, "work_precision": wp_rows, "ensembles": ens,
               "summary": summary}
-    write_results(RESULTS, info, start, result)
+    run.finish(result)
     return result
 
 
 if __name__ == "__main__":
-    main(quick="--quick" in sys.argv[1:])
+    main()

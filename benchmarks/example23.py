@@ -20,51 +20,34 @@ Targets, both from this run:
    printed from the measured seconds and, less noisy, from steps times the method's
    median microseconds per step.
 
-Run ``python benchmarks/example23.py`` (or ``make bench``); the table is printed and
-everything is written to ``benchmarks/results/example23.json``.
+Run ``python -m benchmarks.example23 [--quick]`` from the repository root (or ``make
+bench``); the table is printed and everything is written to
+``benchmarks/results/example23.json`` (``--quick``: every other ``h`` and tolerance, one
+round, to ``example23_quick.json``).
 """
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import platform
-import time
-from pathlib import Path
 
 import numpy as np
-import scipy
-from scipy.integrate import solve_ivp
 
 import lieflow as lf
 from lieflow.examples import example23 as ex
+
+from ._harness import (TARGET_ERROR, Run, guarded_lielab_jobs, job, lielab_example23, lielab_options,
+                       lielab_runner, measure, median_us_per_step, parse_args, scipy_example23,
+                       scipy_example23_final, time_to_error, verdict)
 
 HS = (0.1, 0.05, 0.025, 0.0125, 0.005, 0.0025, 0.00125)  # rk4 needs 0.00125 to pass 1e-8
 TOLS = (1e-3, 1e-5, 1e-7, 1e-9, 1e-11)
 LIEFLOW_METHODS = ("rkmk4", "rkmk4_opt", "cf4", "rk4")
 SCIPY_METHODS = ("RK45", "DOP853")
 REPEATS = 3
-TARGET_ERROR = 1e-8
+#: --quick: every other size, both ends kept (so the runs still bracket 1e-8), one round
+QUICK = {"hs": HS[::2], "tols": TOLS[::2], "repeats": 1}
 TARGET_PER_STEP = 1.0   # lieflow rkmk4 / lielab RKMK4, microseconds per step
 TARGET_TIME = 1.5       # rkmk4_opt / rk4, wall time to TARGET_ERROR
-RESULTS = Path(__file__).resolve().parent / "results" / "example23.json"
-
-
-def measure(jobs, repeats=REPEATS):
-    """Rows of ``jobs``, each a pair ``(run, finish)``: ``finish(run(), seconds) -> row``.
-
-    Timed round-robin: each of the ``repeats`` rounds runs every job once, so a burst of
-    load from elsewhere spreads over all jobs instead of hitting one; the fastest of the
-    rounds is kept.
-    """
-    best, last = [math.inf] * len(jobs), [None] * len(jobs)
-    for _ in range(repeats):
-        for i, (run, _) in enumerate(jobs):
-            start = time.perf_counter()
-            last[i] = run()
-            best[i] = min(best[i], time.perf_counter() - start)
-    return [finish(out, seconds) for (_, finish), out, seconds in zip(jobs, last, best)]
 
 
 def row(solver, method, setting, R, steps, nfev, seconds):
@@ -75,92 +58,30 @@ def row(solver, method, setting, R, steps, nfev, seconds):
             "us_per_nfev": 1e6 * seconds / nfev if nfev else math.nan, "final_state": R.tolist()}
 
 
-def checked(sol, what):
-    if not sol.success:
-        raise RuntimeError(f"{what}: {sol.message}")
-    return sol
-
-
 def lieflow_job(method, h):
-    def run():
-        return lf.solve(ex.generator, ex.Y0, (0.0, ex.T1), h=h, method=method, action=ex.ACTION)
-
-    def finish(sol, seconds):
-        checked(sol, f"lieflow {method} h={h}")
-        return row("lieflow", method, h, sol.y[-1], len(sol.t) - 1, sol.nfev, seconds)
-
-    return run, finish
-
-
-def scipy_run(method, tol):
-    """SciPy ``solve_ivp`` on Example 23's 9-dimensional embedding at ``rtol = atol = tol``."""
-    return solve_ivp(ex.vector_field, (0.0, ex.T1), ex.Y0.ravel(), method=method, rtol=tol, atol=tol)
+    """``lf.solve`` at fixed step ``h``: a job for :func:`measure`."""
+    return job(lambda: lf.solve(ex.generator, ex.Y0, (0.0, ex.T1), h=h, method=method, action=ex.ACTION),
+               f"lieflow {method} h={h}",
+               lambda sol, seconds: row("lieflow", method, h, sol.y[-1], len(sol.t) - 1, sol.nfev, seconds))
 
 
 def scipy_job(method, tol):
-    def run():
-        return scipy_run(method, tol)
-
-    def finish(sol, seconds):
-        checked(sol, f"scipy {method} tol={tol}")
-        return row("scipy", method, tol, sol.y[:, -1].reshape(3, 3), len(sol.t) - 1, sol.nfev, seconds)
-
-    return run, finish
-
-
-class LielabField:
-    """``example23.generator`` in lielab's convention, ``(t, CompositeManifold) ->
-    CompositeAlgebra``, counting its calls. lielab's default action is the left one,
-    ``y <- exp(u) y``, as in Example 23."""
-
-    def __init__(self, lielab):
-        self.so, self.algebra = lielab.domain.so, lielab.domain.CompositeAlgebra
-        self.nfev = 0
-
-    def __call__(self, t, y):
-        self.nfev += 1
-        return self.algebra([self.so.from_vector(ex.generator(t, y[0].get_matrix()))])
+    """SciPy on the embedding at ``rtol = atol = tol``: a job for :func:`measure`."""
+    return job(lambda: scipy_example23(method, tol), f"scipy {method} tol={tol}",
+               lambda sol, seconds: row("scipy", method, tol, scipy_example23_final(sol), len(sol.t) - 1,
+                                        sol.nfev, seconds))
 
 
 def lielab_job(lielab, h):
     """lielab's RKMK4: ``MuntheKaas`` with the classical RK4 tableau, fixed step ``h``."""
-    from lielab.integrate import HomogeneousIVPSystem, IVPMethod, IVPOptions, RungeKuttaCoefficients
+    field, y0, span = lielab_example23(lielab)
 
-    field = LielabField(lielab)
-    system = HomogeneousIVPSystem(field)
-    y0 = lielab.domain.CompositeManifold([lielab.domain.SO(ex.Y0)])
-    options = IVPOptions()
-    options.method = IVPMethod.MuntheKaas
-    options.coefficients = RungeKuttaCoefficients.RK4a
-    options.variable_time_step = False
-    options.dt = h
-
-    def run():
-        field.nfev = 0
-        return lielab.integrate.solve_ivp(system, [0.0, ex.T1], y0, options)
-
-    def finish(sol, seconds):
-        checked(sol, f"lielab RKMK4 h={h}")
+    def result(sol, seconds):
         R = np.asarray(sol.y[-1][0].get_matrix())
         return row("lielab", "RKMK4", h, R, len(sol.t) - 1, field.nfev, seconds)
 
-    return run, finish
-
-
-def guarded_lielab_jobs(build, trials):
-    """``(jobs, None)`` from ``build(lielab)``, or ``([], reason)`` when lielab is absent or
-    a trial run of ``trials(jobs)`` fails (an API change shows here, not mid-benchmark)."""
-    try:
-        import lielab
-    except ImportError as err:
-        return [], f"lielab not installed ({err})"
-    try:
-        jobs = build(lielab)
-        for run, finish in trials(jobs):
-            finish(run(), 1.0)
-    except Exception as err:  # e.g. another lielab version's API
-        return [], f"lielab {getattr(lielab, '__version__', '?')} could not run: {type(err).__name__}: {err}"
-    return jobs, None
+    return job(lielab_runner(lielab, field, y0, span, lielab_options(lielab, "RK4a", dt=h)),
+               f"lielab RKMK4 h={h}", result)
 
 
 def lielab_jobs(hs):
@@ -170,28 +91,8 @@ def lielab_jobs(hs):
 
 
 def select(rows, solver, method):
+    """The rows of one solver's method."""
     return [r for r in rows if r["solver"] == solver and r["method"] == method]
-
-
-def median_us_per_step(runs):
-    """A fixed-step method costs the same per step at every ``h``: the median over the
-    runs is its cost with the noise of single runs filtered out."""
-    return float(np.median([r["us_per_step"] for r in runs]))
-
-
-def time_to_error(runs, us_per_step=None, target=TARGET_ERROR):
-    """Seconds to reach ``target``: log(seconds) linear in log(error) between the two runs
-    that bracket it; ``None`` if no two do. A run costs its measured seconds or, given
-    ``us_per_step``, ``steps * us_per_step`` (the same interpolation, less noise)."""
-    def seconds(r):
-        return r["seconds"] if us_per_step is None else 1e-6 * us_per_step * r["steps"]
-
-    pts = sorted((r["error"], seconds(r)) for r in runs)
-    for (e_lo, t_lo), (e_hi, t_hi) in zip(pts, pts[1:]):
-        if e_lo <= target <= e_hi and e_lo < e_hi:
-            w = math.log(target / e_hi) / math.log(e_lo / e_hi)
-            return math.exp(math.log(t_hi) + w * math.log(t_lo / t_hi))
-    return None
 
 
 def time_ratio(rows, steady):
@@ -226,46 +127,8 @@ def ratios(rows, lielab_reason):
     return out
 
 
-def blas():
-    """The BLAS kernel in use (threadpoolctl), else numpy's build-time record."""
-    try:
-        from threadpoolctl import threadpool_info
-        return "; ".join(f"{d.get('internal_api')} {d.get('version')} {d.get('architecture', '')} "
-                         f"({d.get('num_threads')} threads)"
-                         for d in threadpool_info() if d.get("user_api") == "blas")
-    except ImportError:
-        try:
-            info = np.show_config(mode="dicts")["Build Dependencies"]["blas"]
-            return f"{info.get('name')} {info.get('version')} (built with; threadpoolctl not installed)"
-        except Exception:  # older numpy: show_config(mode=...) does not exist
-            return "unknown (threadpoolctl not installed)"
-
-
-def machine():
-    try:
-        import lielab
-        lielab_version = lielab.__version__
-    except ImportError:
-        lielab_version = None
-    return {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-            "cpus": os.cpu_count(), "python": platform.python_version(), "numpy": np.__version__,
-            "scipy": scipy.__version__, "lieflow": getattr(lf, "__version__", "?"),
-            "lielab": lielab_version, "blas": blas(),
-            "load_average": round(os.getloadavg()[0], 2)}  # other work on the machine slows every timing
-
-
-def write_results(path, info, start, payload):
-    """End a benchmark: the load average now into ``info``, one line to the terminal, and
-    ``{"machine": info, **payload, "total_seconds": ...}`` to ``path`` as JSON."""
-    total = time.perf_counter() - start
-    info["load_average_after"] = round(os.getloadavg()[0], 2)
-    print(f"\ntotal {total:.1f} s, load average {info['load_average']:.2f} at the start and "
-          f"{info['load_average_after']:.2f} at the end ({info['cpus']} cpus); results in {path}")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"machine": info, **payload, "total_seconds": total}, indent=2))
-
-
 def print_table(rows):
+    """All runs, one block per solver and method."""
     header = (f"{'solver':<8} {'method':<10} {'h / tol':>8} {'steps':>6} {'nfev':>7} {'error':>9} "
               f"{'|det-1|':>8} {'seconds':>8} {'us/step':>8} {'us/nfev':>8}")
     print(header)
@@ -280,11 +143,8 @@ def print_table(rows):
               f"{r['us_per_step']:>8.1f} {r['us_per_nfev']:>8.1f}")
 
 
-def verdict(ratio, target):
-    return f"ratio {ratio:.2f}, target <= {target:g}: {'met' if ratio <= target else 'NOT met'}"
-
-
 def print_ratios(result):
+    """The two targets of :func:`ratios`, met or not."""
     per_step = result["per_step"]
     if "skipped" in per_step:
         print(f"(1) lieflow rkmk4 vs lielab RKMK4 us/step: skipped: {per_step['skipped']}")
@@ -306,20 +166,21 @@ def print_ratios(result):
                   f"{verdict(t['ratio'], tte['target'])}")
 
 
-def main():
-    start = time.perf_counter()
-    info = machine()
-    print("Example 23 on SO(3), t in [0, 10]; best of", REPEATS, "runs each")
-    print(", ".join(f"{k}: {v}" for k, v in info.items()), "\n")
+def main(argv=None):
+    """Run the benchmark: the table, the two target ratios and the results file."""
+    args = parse_args("example23", __doc__, argv)
+    hs, tols, repeats = (QUICK["hs"], QUICK["tols"], QUICK["repeats"]) if args.quick else (HS, TOLS, REPEATS)
+    run = Run("example23", f"Example 23 on SO(3), t in [0, {ex.T1:g}]; best of {repeats} runs each",
+              args.quick)
     ex.reference()  # cached: not part of any timing
-    lielab, lielab_reason = lielab_jobs(HS)
-    rows = measure([lieflow_job(m, h) for m in LIEFLOW_METHODS for h in HS]
-                   + [scipy_job(m, tol) for m in SCIPY_METHODS for tol in TOLS] + lielab)
+    lielab, lielab_reason = lielab_jobs(hs)
+    rows = measure([lieflow_job(m, h) for m in LIEFLOW_METHODS for h in hs]
+                   + [scipy_job(m, tol) for m in SCIPY_METHODS for tol in tols] + lielab, repeats)
     print_table(rows)
     result = ratios(rows, lielab_reason)
     print()
     print_ratios(result)
-    write_results(RESULTS, info, start, {"repeats": REPEATS, "rows": rows, "ratios": result})
+    run.finish({"repeats": repeats, "rows": rows, "ratios": result})
 
 
 if __name__ == "__main__":

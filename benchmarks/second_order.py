@@ -5,8 +5,8 @@ The flight of :mod:`lieflow.examples.multirotor` (hover, then a climbing turn) o
 embedded system: ``max(attitude error ||log(R_ref^T R)||, position error ||p - p_ref||)``
 (the attitude loop damps attitude errors, so the position error dominates).
 
-Measured (best of ``REPEATS`` wall times, taken round-robin; helpers shared with
-``benchmarks/example23.py``):
+Measured (best of ``REPEATS`` wall times, taken round-robin by
+``benchmarks._harness.measure``):
 
 * lieflow ``solve_second_order`` with ``rkmk4``, ``rkmk4_opt``, ``cf4`` and ``rkmk6`` on
   ``SE(3) x| se(3)`` (``semidirect``) and on ``SE(3) x R^6`` (``direct``), and ``rk4`` on the
@@ -27,23 +27,23 @@ between its two bracketing runs; stated for the NumPy path and, separately, for 
 compiled path (compilation excluded, reported beside it). ``rk4`` and SciPy leave SE(3)
 (column ``|RtR-I|``).
 
-Run ``python benchmarks/second_order.py``; the table is printed and everything is
-written to ``benchmarks/results/second_order.json``.
+Run ``python -m benchmarks.second_order [--quick]`` from the repository root; the table
+is printed and everything is written to ``benchmarks/results/second_order.json``
+(``--quick``: fewer tolerances, one round, to ``second_order_quick.json``).
 """
 
 from __future__ import annotations
 
 import time
-from pathlib import Path
 
 import numpy as np
 
-from example23 import (machine, measure, median_us_per_step, time_to_error,  # benchmarks/example23.py
-                       write_results)
+import lieflow as lf
 from lieflow.examples import multirotor as mr
-from lieflow.second_order import solve_embedded, solve_second_order
 
-T1 = 15.0  # hover, turn entry and 10 s of steady climbing turn
+from ._harness import (MULTIROTOR_T1 as T1, TARGET_ERROR, Run, checked, measure,
+                       median_us_per_step, parse_args, scipy_multirotor, time_to_error)
+
 #: (method, formulation) -> fixed steps; each list brackets error 1e-8
 LIEFLOW_RUNS = {("rkmk4", "semidirect"): (0.04, 0.02, 0.01), ("rkmk4", "direct"): (0.04, 0.02, 0.01),
                 ("rkmk4_opt", "semidirect"): (0.04, 0.02, 0.01), ("rkmk4_opt", "direct"): (0.04, 0.02, 0.01),
@@ -61,15 +61,24 @@ JAX_ADAPTIVE = {("rkmk87", "direct"): (1e-6, 5e-7, 2e-7, 1e-7, 1e-8)}
 SCIPY_METHODS = ("DOP853", "RK45")
 TOLS = (1e-6, 5e-7, 2e-7, 1e-7, 5e-8, 2e-8, 1e-8, 1e-9, 1e-10, 1e-11)
 REPEATS = 3
-TARGET_ERROR = 1e-8
 TARGET_RATIO = 1.0
-RESULTS = Path(__file__).resolve().parent / "results" / "second_order.json"
+
+
+def quick(runs):
+    """--quick: every other tolerance of each adaptive solver, the first and last kept (so
+    the runs still bracket 1e-8)."""
+    return {key: tols[:-1:2] + tols[-1:] for key, tols in runs.items()}
+
+
+#: --quick: fewer tolerances, the fixed steps as they are (3 each, all needed to bracket
+#: 1e-8), one round
+QUICK = {"adaptive": quick(LIEFLOW_ADAPTIVE), "jax": quick(JAX_ADAPTIVE),
+         "tols": TOLS[:-1:2] + TOLS[-1:], "repeats": 1}
 
 
 def row(solver, method, formulation, setting, sol, reference, seconds):
     """One result: errors at T1, distance from SE(3), cost."""
-    if not sol.success:
-        raise RuntimeError(f"{solver} {method} {setting}: {sol.message}")
+    checked(sol, f"{solver} {method} {setting}")
     g = np.asarray(sol.g)  # JAX arrays on the compiled path
     angle, distance = mr.pose_error(reference.g[-1], g[-1])
     R = g[-1, :3, :3]
@@ -90,21 +99,22 @@ def lieflow_job(method, formulation, h, reference, tol=None):
 
 def jax_run(method, formulation, tol):
     """One adaptive solve on the compiled path, its result ready (JAX dispatches lazily)."""
-    sol = solve_second_order(mr.accel, mr.Q0, mr.V0, (0.0, T1), group=mr.SE3, method=method,
+    sol = lf.solve_second_order(mr.accel, mr.Q0, mr.V0, (0.0, T1), group=mr.SE3, method=method,
                              formulation=formulation, rtol=tol, atol=tol, backend="jax")
     sol.g.block_until_ready()
     return sol
 
 
-def jax_jobs(reference):
-    """The compiled-path jobs and ``{"method formulation": compile seconds}``; none without JAX."""
+def jax_jobs(reference, runs):
+    """The compiled-path jobs of ``runs`` (``(method, formulation) -> tolerances``) and
+    ``{"method formulation": compile seconds}``; none without JAX."""
     try:
         import jax  # noqa: F401  (the extra lieflow[jax])
     except ImportError:
         print("JAX not installed: no compiled-path rows (pip install 'lieflow[jax]')")
         return [], {}
     jobs, compile_s = [], {}
-    for (method, formulation), tols in JAX_ADAPTIVE.items():
+    for (method, formulation), tols in runs.items():
         start = time.perf_counter()
         jax_run(method, formulation, tols[0])  # compiles; the tolerances reuse it
         compile_s[f"{method} {formulation}"] = time.perf_counter() - start
@@ -115,8 +125,8 @@ def jax_jobs(reference):
 
 
 def scipy_job(method, tol, reference):
-    return (lambda: solve_embedded(mr.accel, mr.Q0, mr.V0, (0.0, T1), mr.SE3, method=method,
-                                   rtol=tol, atol=tol),
+    """SciPy on the embedding at ``rtol = atol = tol``: a ``(run, finish)`` pair."""
+    return (lambda: scipy_multirotor(method, tol, T1),
             lambda sol, seconds: row("scipy", method, "embedded", tol, sol, reference, seconds))
 
 
@@ -153,6 +163,7 @@ def verdict(rows, steady):
 
 
 def print_table(rows):
+    """All runs, one block per solver, method and formulation."""
     header = (f"{'solver':<11} {'method':<10} {'formulation':<11} {'h / tol':>8} {'steps':>6} {'nfev':>7} "
               f"{'attitude':>9} {'position':>9} {'|RtR-I|':>8} {'seconds':>8} {'us/step':>8}")
     print(header + "\n" + "-" * len(header))
@@ -165,6 +176,7 @@ def print_table(rows):
 
 
 def print_verdict(results):
+    """Every solver's time to ``TARGET_ERROR`` and the target ratios of both paths."""
     measured, steady = results["measured"], results["steps_x_median_us"]
     print(f"time to error {measured['error']:g} (attitude and position): measured seconds, "
           "and steps x median us/step")
@@ -187,24 +199,25 @@ def print_verdict(results):
         print(f"compiled path: first call (compiles) {key}: {seconds:.1f} s")
 
 
-def main():
-    start = time.perf_counter()
-    info = machine()
-    print(f"multirotor (seed Example 2) on SE(3), t in [0, {T1:g}]; best of {REPEATS} runs each")
-    print(", ".join(f"{k}: {v}" for k, v in info.items()), "\n")
+def main(argv=None):
+    """Run the benchmark: the table, the verdict on both paths and the results file."""
+    args = parse_args("second_order", __doc__, argv)
+    config = QUICK if args.quick else {"adaptive": LIEFLOW_ADAPTIVE, "jax": JAX_ADAPTIVE,
+                                       "tols": TOLS, "repeats": REPEATS}
+    run = Run("second_order", f"multirotor (seed Example 2) on SE(3), t in [0, {T1:g}]; best of "
+              f"{config['repeats']} runs each", args.quick)
     reference = mr.reference_solution(T1)  # not part of any timing
     jobs = [lieflow_job(m, f, h, reference) for (m, f), hs in LIEFLOW_RUNS.items() for h in hs]
-    jobs += [lieflow_job(m, f, None, reference, tol) for (m, f), tols in LIEFLOW_ADAPTIVE.items()
+    jobs += [lieflow_job(m, f, None, reference, tol) for (m, f), tols in config["adaptive"].items()
              for tol in tols]
-    jobs += [scipy_job(m, tol, reference) for m in SCIPY_METHODS for tol in TOLS]
-    compiled, compile_s = jax_jobs(reference)
-    rows = measure(jobs + compiled, REPEATS)
+    jobs += [scipy_job(m, tol, reference) for m in SCIPY_METHODS for tol in config["tols"]]
+    compiled, compile_s = jax_jobs(reference, config["jax"])
+    rows = measure(jobs + compiled, config["repeats"])
     print_table(rows)
     result = {"measured": verdict(rows, steady=False), "steps_x_median_us": verdict(rows, steady=True),
               "compile_s": compile_s}
     print_verdict(result)
-    write_results(RESULTS, info, start, {"t1": T1, "repeats": REPEATS, "rows": rows,
-                                         "verdict": result})
+    run.finish({"t1": T1, "repeats": config["repeats"], "rows": rows, "verdict": result})
 
 
 if __name__ == "__main__":
