@@ -99,3 +99,11 @@ def test_example_main_prints_and_plots(module, tmp_path, capsys):
     module.main(["--t1", "4", "--h", "0.05", "--method", "rkmk4_opt", "--plot", str(png)])
     out = capsys.readouterr().out
     assert "error against DOP853" in out and png.stat().st_size > 20_000
+
+
+def test_draw_flight_is_a_3d_path_beside_the_attitude(tmp_path, capsys):
+    png = tmp_path / "flight.png"
+    fig = mr.draw_flight(mr.run("rkmk4_opt", 0.1, 2.0), png, "title")
+    assert [ax.name for ax in fig.axes] == ["3d", "rectilinear"]
+    assert len(fig.axes[1].get_lines()) == 3  # roll, pitch, yaw
+    assert capsys.readouterr().out == f"wrote {png}\n" and png.stat().st_size > 10_000

@@ -1,4 +1,5 @@
-"""The ``lieflow`` command line: Figure 1 (``--quick``), convergence, simulate, methods, errors."""
+"""The ``lieflow`` command line: Figure 1 (``--quick``), convergence, simulate, methods, errors,
+and the check for matplotlib before a plotting subcommand computes."""
 
 import contextlib
 import csv
@@ -13,7 +14,10 @@ from matplotlib.image import imread
 
 import lieflow as lf
 from lieflow import cli
-from lieflow.examples import example23, figure1
+from lieflow.examples import example23, figure1, pendulum
+from lieflow.examples.registry import SIMULATIONS, STUDIES
+from lieflow.examples.studies import convergence
+from lieflow.plotting import MissingDependency, require
 
 QUICK_STEPS = figure1.STEPS[:-1]
 LIE_METHODS = [m for m in figure1.METHODS if m != "rk4"]
@@ -128,20 +132,21 @@ def test_convergence_prints_orders_and_plots(tmp_path, capsys):
     assert (tmp_path / "convergence_example23.png").stat().st_size > 10_000
     printed = capsys.readouterr().out
     assert "observed" in printed and "cg3" in printed
-    rows = cli.convergence("example23", ["cg3", "rkmk4"])
+    rows = convergence(STUDIES["example23"](), ["cg3", "rkmk4"])
     last = {r["method"]: r["observed"] for r in rows}
     assert abs(last["cg3"] - 3) < 0.3 and abs(last["rkmk4"] - 4) < 0.3
 
 
 @pytest.mark.parametrize("problem", ["pendulum", "rigid-body"])
 def test_convergence_of_the_other_first_order_examples(problem):
-    rows = cli.convergence(problem, ["rkmk4"])
+    rows = convergence(STUDIES[problem](), ["rkmk4"])
     assert abs(rows[-1]["observed"] - 4) < 0.3
 
 
-@pytest.mark.parametrize("problem,order", [("multirotor", 4), ("suav", 4), ("free-rigid-body", 4)])
+@pytest.mark.parametrize("problem,order", [("multirotor", 4), ("suav", 4), ("free-rigid-body", 4),
+                                           ("heavy-top", 4)])
 def test_convergence_of_second_order_examples(problem, order):
-    rows = cli.convergence(problem, ["rkmk4_opt"])
+    rows = convergence(STUDIES[problem](), ["rkmk4_opt"])
     assert abs(rows[-1]["observed"] - order) < 0.3
 
 
@@ -219,3 +224,76 @@ def test_python_dash_m_exit_status():
     bad = subprocess.run([sys.executable, "-m", "lieflow", "simulate", "pendulum", "--h", "0"],
                          capture_output=True, text=True)
     assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1
+
+
+def test_the_subcommands_offer_what_the_examples_expose():
+    parser = cli.build_parser()
+    assert parser.parse_args(["convergence", "heavy-top"]).problem == "heavy-top"
+    assert set(STUDIES) == {"example23", "pendulum", "rigid-body", "multirotor", "suav",
+                            "pendulum2", "heavy-top", "free-rigid-body"}
+    assert set(SIMULATIONS) == set(STUDIES) - {"example23"}
+
+
+MISSING = 'matplotlib is missing; install the plot extra: pip install "lieflow[plot]"'
+
+
+def refuse(*args, **kwargs):
+    raise AssertionError("computed although matplotlib is missing")
+
+
+@pytest.mark.parametrize("argv", [
+    ["figure1", "--quick"],
+    ["convergence", "pendulum"],
+    ["simulate", "pendulum", "--plot", "run.png"],
+    ["simulate", "heavy-top", "--plot", "run.png"],
+])
+def test_without_matplotlib_a_plot_gives_one_line_and_status_2_before_computing(
+        argv, tmp_path, monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # `import matplotlib` raises ImportError
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr(figure1, "experiment", refuse)
+    for registry in (STUDIES, SIMULATIONS):
+        for name in registry:
+            monkeypatch.setitem(registry, name, refuse)
+    with pytest.raises(SystemExit) as exc:
+        cli.main(argv + (["--out", str(tmp_path)] if argv[0] != "simulate" else []))
+    assert exc.value.code == 2
+    captured = capsys.readouterr()
+    assert captured.out == ""
+    assert captured.err == f"lieflow {argv[0]}: {MISSING}\n"
+    assert list(tmp_path.iterdir()) == []  # nothing written either
+
+
+def test_without_matplotlib_the_examples_refuse_before_computing(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    monkeypatch.setattr(pendulum, "run", refuse)
+    with pytest.raises(MissingDependency, match="plot extra"):
+        pendulum.simulate(plot=tmp_path / "run.png")
+    with pytest.raises(MissingDependency, match="plot extra"):
+        figure1.main(tmp_path, quick=True)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_without_matplotlib_simulate_runs_when_no_plot_is_asked(monkeypatch, capsys):
+    monkeypatch.setitem(sys.modules, "matplotlib", None)
+    assert cli.main(["simulate", "pendulum", "--t1", "1"]) == 0
+    assert "method rkmk4, 20 steps to t = 1" in capsys.readouterr().out
+
+
+def test_simulate_without_plot_does_not_import_matplotlib():
+    code = ("import sys; from lieflow import cli\n"
+            "for name in ('pendulum', 'multirotor'):\n"
+            "    cli.main(['simulate', name, '--t1', '0.5', '--h', '0.05'])\n"
+            "cli.main(['methods'])\n"
+            "assert 'matplotlib' not in sys.modules, 'matplotlib was imported'\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+
+
+def test_require_names_the_extra(monkeypatch):
+    assert require("math", "core") is __import__("math")
+    monkeypatch.setitem(sys.modules, "tqdm", None)
+    with pytest.raises(MissingDependency) as exc:
+        require("tqdm", "progress")
+    assert str(exc.value) == 'tqdm is missing; install the progress extra: pip install "lieflow[progress]"'
+    assert isinstance(exc.value, ImportError)

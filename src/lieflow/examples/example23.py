@@ -15,7 +15,6 @@ order, and the distance from SO(3) (``|det R - 1|``, ``||R^T R - I||``).
 from __future__ import annotations
 
 import functools
-import time
 
 import numpy as np
 from scipy.integrate import solve_ivp
@@ -25,11 +24,11 @@ from ..actions import LeftAction
 from ..groups import SO3
 from ..methods import get_method
 from ..solve import solve
+from .studies import HS, METHODS, Study, slopes, timed
 
 T1 = 10.0
 Y0 = SO3.exp(np.array([0.3, -0.2, 0.5]))
 ACTION = LeftAction(SO3)
-METHODS = ("lie_euler", "cg3", "rkmk4", "rkmk4_opt", "cf4", "rkmk6", "rk4")
 
 
 def generator(t, y):
@@ -66,9 +65,7 @@ def error(R_ref, R) -> float:
 
 def run(method: str, h: float, t1: float = T1):
     """One fixed-step run; returns ``(R(t1), seconds)``."""
-    start = time.perf_counter()
-    sol = solve(generator, Y0, (0.0, t1), h=h, method=method, action=ACTION)
-    elapsed = time.perf_counter() - start
+    sol, elapsed = timed(solve, generator, Y0, (0.0, t1), h=h, method=method, action=ACTION)
     if not sol.success:
         raise RuntimeError(sol.message)
     return sol.y[-1], elapsed
@@ -84,14 +81,19 @@ def convergence_table(methods=METHODS, hs=(0.1, 0.05, 0.025, 0.0125, 0.00625), t
     R_ref = reference(t1)
     rows = []
     for name in methods:
-        previous = None
-        for h in hs:
-            R, seconds = run(name, h, t1)
-            e = error(R_ref, R)
-            order = np.nan if previous is None else np.log(previous[1] / e) / np.log(previous[0] / h)
-            rows.append((name, h, e, order, *orthogonality(R), seconds))
-            previous = (h, e)
+        runs = [run(name, h, t1) for h in hs]
+        errors = [error(R_ref, R) for R, _ in runs]
+        rows += [(name, h, e, order, *orthogonality(R), seconds)
+                 for h, e, order, (R, seconds) in zip(hs, errors, slopes(hs, errors), runs)]
     return rows
+
+
+def study() -> Study:
+    """The convergence study of ``lieflow convergence example23``: ``R(10)`` by method and
+    step against :func:`reference`, error :func:`error`."""
+    return Study(lambda method, h: run(method, h)[0], reference, error, METHODS, HS,
+                 "seed Example 23 on SO(3), t in [0, 10]; error ||log(R_ref^T R)||, "
+                 "reference DOP853 (rtol = atol = 1e-13)")
 
 
 def main():

@@ -25,6 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from ..groups import SO3
+from ..plotting import PLOT_EXTRA, finish, panels, require
 from ..solve import step_times
 from . import example23
 
@@ -178,11 +179,8 @@ def plot(result: dict, path=None):
         that is the truth has error 0 and is left out). Right: ``|det R - 1|`` against
         ``h`` for rk4 and, for contrast, the largest over the Lie group methods.
     """
-    from matplotlib.figure import Figure
-
     table = result["rows"]
-    fig = Figure(figsize=(12, 4.8), layout="constrained")
-    left, right = fig.subplots(1, 2)
+    fig, (left, right) = panels(2, (12, 4.8))
     for method in METHODS:
         runs_ = [r for r in table if r["method"] == method and r["error"] > 0]
         style = dict(color="black", linestyle="--") if method == "rk4" else {}
@@ -200,12 +198,8 @@ def plot(result: dict, path=None):
     right.set(xlabel="step size h", ylabel=r"$|\det R - 1|$ at t = 10",
               title="Determinant error against step size")
     right.legend(fontsize="small")
-    for ax in (left, right):
-        ax.grid(True, which="major", alpha=0.4)
-    fig.suptitle("Seed Figure 1: Example 23 on SO(3) (corrected field, ERRATA 1), t in [0, 10]")
-    if path is not None:
-        fig.savefig(path, dpi=120)
-    return fig
+    return finish(fig, "Seed Figure 1: Example 23 on SO(3) (corrected field, ERRATA 1), "
+                  "t in [0, 10]", path)
 
 
 def format_table(result: dict) -> str:
@@ -239,7 +233,13 @@ def main(out=".", quick: bool = False, progress: bool = True) -> dict:
     -------
     dict
         The experiment's result (see :func:`experiment`).
+
+    Raises
+    ------
+    lieflow.plotting.MissingDependency
+        Before any run, if matplotlib is not importable.
     """
+    require("matplotlib", PLOT_EXTRA)  # before minutes of computing, not after
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     result = experiment(quick, progress)

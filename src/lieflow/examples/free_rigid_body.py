@@ -20,15 +20,15 @@ period 10.731465234882803). Run ``python -m lieflow.examples.free_rigid_body [--
 
 from __future__ import annotations
 
-import argparse
-import time
-
 import numpy as np
 from scipy.special import ellipj, ellipk
 
 from ..groups.so3 import SO3, cross
-from ..second_order import solve_second_order
+from ..plotting import finish, panels
+from ..second_order import solve_embedded, solve_second_order
 from .rigid_body import INERTIA, M0
+from .studies import (Study, begin_simulation, example_main, formulation_table,
+                      second_order_study)
 
 W0 = M0 / INERTIA
 R0 = np.eye(3)
@@ -97,49 +97,81 @@ def orthogonality(sol):
     return float(np.max(np.linalg.norm(np.swapaxes(R, -1, -2) @ R - np.eye(3), axis=(-2, -1))))
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--t1", type=float, default=10 * PERIOD, help="final time (default 10 periods)")
-    parser.add_argument("--method", default=None, help="one method (default: rkmk4, rkmk4_opt, cf4, rk4)")
-    parser.add_argument("--h", type=float, default=0.1)
-    parser.add_argument("--plot", metavar="FILE", help="write the invariants' errors against t (PNG)")
-    args = parser.parse_args(argv)
-    print(__doc__.split("\n\n")[0])
-    print(f"t in [0, {args.t1:g}] = {args.t1 / PERIOD:g} periods, h = {args.h:g}\n")
+def reference_solution(t1: float = PERIOD, t_eval=None):
+    """SciPy DOP853 (rtol = atol = 1e-13) on the embedded system from ``(R0, omega0)``."""
+    return solve_embedded(accel, R0, W0, (0.0, t1), SO3, t_eval=t_eval)
+
+
+def study() -> Study:
+    """The convergence study of ``lieflow convergence free-rigid-body``: ``(R, omega)``
+    after one period against :func:`reference_solution`."""
+    return second_order_study(run, reference_solution, PERIOD,
+                              f"free rigid body on TSO(3), one period t in [0, {PERIOD:.4g}]")
+
+
+def draw(runs: dict, path, h: float):
+    """``|H - H0|``, ``| |m| - |m0| |`` and ``|pi - pi0|`` against ``t`` for every run.
+
+    Parameters
+    ----------
+    runs : dict
+        ``{(method, formulation): SecondOrderSolution}``.
+    path : str or path-like
+    h : float
+        The step, for the title.
+    """
+    fig, axes = panels(3, (12, 4.2))
+    for (name, form), sol in runs.items():
+        inv = invariants(sol)
+        for ax, key in zip(axes, ("H", "|m|", "pi")):
+            d = inv[key] - inv[key][0]
+            ax.semilogy(sol.t, np.abs(d) if d.ndim == 1 else np.linalg.norm(d, axis=-1),
+                        label=f"{name} ({form})", lw=0.8)
+    for ax, title in zip(axes, ("|H - H0|", "| |m| - |m0| |", "|pi - pi0|")):
+        ax.set(xlabel="t", title=title)
+    axes[0].legend(fontsize="small")
+    return finish(fig, f"free rigid body on TSO(3), h = {h:g}", path, dpi=110, announce=True)
+
+
+def simulate(t1: float = 10 * PERIOD, method=None, h: float = 0.1, plot=None) -> dict:
+    """Print the momentum error, invariant drifts and cost of both formulations; draw them.
+
+    Parameters
+    ----------
+    t1, h : float
+        Final time (default 10 periods) and fixed step.
+    method : str, optional
+        One method (default: rkmk4, rkmk4_opt, cf4, rk4).
+    plot : str or path-like, optional
+        Write :func:`draw` of all runs to this file (matplotlib is checked first).
+
+    Returns
+    -------
+    dict
+        The runs by ``(method, formulation)``, as :func:`lieflow.examples.studies.formulation_table`
+        returns them.
+    """
+    begin_simulation(__doc__, plot)
+    print(f"t in [0, {t1:g}] = {t1 / PERIOD:g} periods, h = {h:g}\n")
+
+    def row(sol, seconds):
+        inv = invariants(sol)
+        err = np.linalg.norm(INERTIA * sol.w[-1] - exact_momentum(sol.t[-1]))
+        return (f"{err:>11.2e} {drift(inv['H'])[0]:>9.2e} {drift(inv['|m|'])[0]:>10.2e} "
+                f"{drift(inv['pi'])[0]:>10.2e} {orthogonality(sol):>8.1e} {seconds:>7.2f}")
+
     header = (f"{'method':<10} {'form':<10} {'|m - exact|':>11} {'max|dH|':>9} {'max|d|m||':>10} "
               f"{'max|d pi|':>10} {'|RtR-I|':>8} {'s':>7}")
-    print(header + "\n" + "-" * len(header))
-    runs = {}
-    for name in [args.method] if args.method else ["rkmk4", "rkmk4_opt", "cf4", "rk4"]:
-        for form in ("semidirect", "direct"):
-            start = time.perf_counter()
-            sol = runs[name, form] = run(name, args.h, args.t1, form)
-            seconds = time.perf_counter() - start
-            inv = invariants(sol)
-            err = np.linalg.norm(INERTIA * sol.w[-1] - exact_momentum(sol.t[-1]))
-            print(f"{name:<10} {form:<10} {err:>11.2e} {drift(inv['H'])[0]:>9.2e} "
-                  f"{drift(inv['|m|'])[0]:>10.2e} {drift(inv['pi'])[0]:>10.2e} {orthogonality(sol):>8.1e} "
-                  f"{seconds:>7.2f}")
-    if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        from matplotlib.figure import Figure
+    methods = [method] if method else ["rkmk4", "rkmk4_opt", "cf4", "rk4"]
+    runs = formulation_table(run, methods, h, t1, header, row)
+    if plot:
+        draw(runs, plot, h)
+    return runs
 
-        fig = Figure(figsize=(12, 4.2), layout="constrained")
-        axes = fig.subplots(1, 3)
-        for (name, form), sol in runs.items():
-            inv = invariants(sol)
-            for ax, key in zip(axes, ("H", "|m|", "pi")):
-                d = inv[key] - inv[key][0]
-                ax.semilogy(sol.t, np.abs(d) if d.ndim == 1 else np.linalg.norm(d, axis=-1),
-                            label=f"{name} ({form})", lw=0.8)
-        for ax, title in zip(axes, ("|H - H0|", "| |m| - |m0| |", "|pi - pi0|")):
-            ax.set(xlabel="t", title=title)
-            ax.grid(True, alpha=0.4)
-        axes[0].legend(fontsize="small")
-        fig.suptitle(f"free rigid body on TSO(3), h = {args.h:g}")
-        fig.savefig(args.plot, dpi=110)
-        print(f"wrote {args.plot}")
+
+def main(argv=None):
+    """``python -m lieflow.examples.free_rigid_body [--t1 T] [--method M] [--h H] [--plot FILE]``."""
+    example_main(argv, simulate, __doc__, "write the invariants' errors against t (PNG)")
 
 
 if __name__ == "__main__":

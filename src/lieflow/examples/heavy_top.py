@@ -18,15 +18,14 @@ Run ``python -m lieflow.examples.heavy_top [--t1 T] [--method M] [--h H] [--plot
 
 from __future__ import annotations
 
-import argparse
-import time
-
 import numpy as np
 
 from ..groups.so3 import SO3, cross
+from ..plotting import curves, pair
 from ..second_order import solve_embedded, solve_second_order
-from .example23 import METHODS  # the methods every example compares
 from .free_rigid_body import drift, euler, orthogonality
+from .studies import (METHODS, Study, begin_simulation, example_main, formulation_table,
+                      second_order_study)
 
 INERTIA = np.array([1.0, 1.0, 0.2])
 MGL = 20.0
@@ -66,56 +65,76 @@ def invariants(sol):
             "L_z": np.sum(gamma * m, axis=-1), "I3 omega3": m[..., 2]}
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--t1", type=float, default=T1)
-    parser.add_argument("--method", default=None, help="one method (default: a comparison)")
-    parser.add_argument("--h", type=float, default=1e-3)
-    parser.add_argument("--plot", metavar="FILE", help="write omega and the invariants' errors (PNG)")
-    args = parser.parse_args(argv)
-    print(__doc__.split("\n\n")[0])
-    if args.t1 == T1:
-        ref_R, ref_w = R_REF, W_REF
-    else:
-        ref = reference_solution(args.t1)
-        ref_R, ref_w = ref.g[-1], ref.w[-1]
-    print(f"t in [0, {args.t1:g}], h = {args.h:g}; error against "
-          + ("the published R(0.4), omega(0.4)" if args.t1 == T1 else "DOP853 (1e-13)") + "\n")
+def study() -> Study:
+    """The convergence study of ``lieflow convergence heavy-top``: ``(R, omega)`` at ``T1``
+    against :func:`reference_solution`, steps 4e-3 to 5e-4 (the top spins at 100 rad/s)."""
+    return second_order_study(run, reference_solution, T1,
+                              f"heavy top on TSO(3), t in [0, {T1:g}]", (4e-3, 2e-3, 1e-3, 5e-4))
+
+
+def _references(t1: float):
+    """``(R(t1), omega(t1), what)``: the published values at ``T1``, else DOP853's."""
+    if t1 == T1:
+        return R_REF, W_REF, "the published R(0.4), omega(0.4)"
+    ref = reference_solution(t1)
+    return ref.g[-1], ref.w[-1], "DOP853 (1e-13)"
+
+
+def draw(sol, path, h: float):
+    """``omega_1``, ``omega_2`` and the invariants' errors against ``t``, saved to ``path``."""
+    def rates(ax):
+        curves(ax, sol.t, sol.w, ("omega_1", "omega_2"), xlabel="t", ylabel="rad/s",
+               title="body angular velocity (omega_3 = 100)")
+
+    def errors(ax):
+        for key, value in invariants(sol).items():
+            ax.semilogy(sol.t, np.abs(value - value[0]), label=f"|{key} - initial|")
+        ax.set(xlabel="t", title="invariants' errors")
+        ax.legend()
+
+    return pair(path, f"heavy top on TSO(3), {sol.method}, h = {h:g}", rates, errors,
+                size=(12, 4.2), dpi=110)
+
+
+def simulate(t1: float = T1, method=None, h: float = 1e-3, plot=None) -> dict:
+    """Print errors, invariant drifts and cost of both formulations; draw one run.
+
+    Parameters
+    ----------
+    t1, h : float
+        Final time and fixed step.
+    method : str, optional
+        One method (default: every method of :data:`METHODS`).
+    plot : str or path-like, optional
+        Write :func:`draw` of ``method`` (default rkmk4_opt), semidirect, to this file
+        (matplotlib is checked first).
+
+    Returns
+    -------
+    dict
+        ``{(method, formulation): SecondOrderSolution}``.
+    """
+    begin_simulation(__doc__, plot)
+    ref_R, ref_w, what = _references(t1)
+    print(f"t in [0, {t1:g}], h = {h:g}; error against {what}\n")
+
+    def row(sol, seconds):
+        inv = invariants(sol)
+        return (f"{np.linalg.norm(sol.g[-1] - ref_R):>11.2e} {np.linalg.norm(sol.w[-1] - ref_w):>11.2e} "
+                f"{drift(inv['H'])[0]:>9.2e} {drift(inv['L_z'])[0]:>9.2e} "
+                f"{drift(inv['I3 omega3'])[0]:>10.2e} {orthogonality(sol):>8.1e} {seconds:>6.2f}")
+
     header = (f"{'method':<10} {'form':<10} {'|R - R_ref|':>11} {'|w - w_ref|':>11} {'max|dH|':>9} "
               f"{'max|dLz|':>9} {'max|dI3w3|':>10} {'|RtR-I|':>8} {'s':>6}")
-    print(header + "\n" + "-" * len(header))
-    runs = {}
-    for name in [args.method] if args.method else METHODS:
-        for form in ("semidirect", "direct"):
-            start = time.perf_counter()
-            sol = runs[name, form] = run(name, args.h, args.t1, form)
-            seconds = time.perf_counter() - start
-            inv = invariants(sol)
-            print(f"{name:<10} {form:<10} {np.linalg.norm(sol.g[-1] - ref_R):>11.2e} "
-                  f"{np.linalg.norm(sol.w[-1] - ref_w):>11.2e} {drift(inv['H'])[0]:>9.2e} "
-                  f"{drift(inv['L_z'])[0]:>9.2e} {drift(inv['I3 omega3'])[0]:>10.2e} "
-                  f"{orthogonality(sol):>8.1e} {seconds:>6.2f}")
-    if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        from matplotlib.figure import Figure
+    runs = formulation_table(run, [method] if method else METHODS, h, t1, header, row)
+    if plot:
+        draw(runs[method or "rkmk4_opt", "semidirect"], plot, h)
+    return runs
 
-        sol = runs[args.method or "rkmk4_opt", "semidirect"]
-        fig = Figure(figsize=(12, 4.2), layout="constrained")
-        ax1, ax2 = fig.subplots(1, 2)
-        ax1.plot(sol.t, sol.w[:, 0], label="omega_1")
-        ax1.plot(sol.t, sol.w[:, 1], label="omega_2")
-        ax1.set(xlabel="t", ylabel="rad/s", title="body angular velocity (omega_3 = 100)")
-        ax1.legend()
-        for key, value in invariants(sol).items():
-            ax2.semilogy(sol.t, np.abs(value - value[0]), label=f"|{key} - initial|")
-        ax2.set(xlabel="t", title="invariants' errors")
-        ax2.legend()
-        for ax in (ax1, ax2):
-            ax.grid(True, alpha=0.4)
-        fig.suptitle(f"heavy top on TSO(3), {sol.method}, h = {args.h:g}")
-        fig.savefig(args.plot, dpi=110)
-        print(f"wrote {args.plot}")
+
+def main(argv=None):
+    """``python -m lieflow.examples.heavy_top [--t1 T] [--method M] [--h H] [--plot FILE]``."""
+    example_main(argv, simulate, __doc__, "write omega and the invariants' errors (PNG)")
 
 
 if __name__ == "__main__":

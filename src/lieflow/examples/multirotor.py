@@ -29,16 +29,17 @@ F)``. ``accel`` is also traceable by JAX (``backend="jax"``): its scalar functio
 
 from __future__ import annotations
 
-import argparse
 import math
-import time
 
 import numpy as np
 
 from .._backend import namespace
 from ..groups.se3 import SE3
 from ..groups.so3 import SO3, cross
+from ..plotting import finish, panels
 from ..second_order import solve_embedded, solve_second_order
+from .studies import (Study, begin_simulation, example_main, print_lines, second_order_study,
+                      timed)
 
 MASS = 10.0
 INERTIA_ROT = np.array([0.5, 0.5, 0.1])
@@ -185,18 +186,24 @@ def summary(sol):
             "max ||R^T R - I|| along the flight": f"{orth:.1e}"}
 
 
-def plot(sol, path, title):
-    """3-D path and roll, pitch, yaw against time, saved to ``path``.
+def draw_flight(sol, path, title: str):
+    """3-D path and roll, pitch, yaw against time, saved to ``path``; prints ``wrote PATH``.
 
     The path is drawn in east, north, altitude axes: NED itself is right-handed, but
     (north, east, altitude) is not, and would mirror the turn.
-    """
-    import matplotlib
-    matplotlib.use("Agg")
-    from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(12, 5), layout="constrained")
-    ax = fig.add_subplot(1, 2, 1, projection="3d")
+    Parameters
+    ----------
+    sol : lieflow.second_order.SecondOrderSolution
+        A flight: ``t`` ``(K,)``, poses ``g`` ``(K, 4, 4)``.
+    path : str or path-like
+    title : str
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    fig, (ax, ax2) = panels(2, (12, 5), projections=("3d", None))
     enu = sol.g[:, :3, 3][:, [1, 0, 2]] * np.array([1.0, 1.0, -1.0])
     ax.plot(*enu.T)
     ax.scatter(*enu[0], color="green", label="start")
@@ -204,51 +211,89 @@ def plot(sol, path, title):
     ax.set(xlabel="east (m)", ylabel="north (m)", zlabel="altitude (m)", title="path")
     ax.view_init(elev=20, azim=-150)
     ax.legend()
-    ax2 = fig.add_subplot(1, 2, 2)
     roll, pitch, yaw = euler_angles(sol.g[:, :3, :3])
     for angle, label in ((roll, "roll"), (pitch, "pitch"), (np.unwrap(yaw), "yaw (unwrapped)")):
         ax2.plot(sol.t, angle, label=label)
     ax2.set(xlabel="t (s)", ylabel="angle (rad)", title="attitude")
-    ax2.grid(True, alpha=0.4)
     ax2.legend()
-    fig.suptitle(title)
-    fig.savefig(path, dpi=110)
+    return finish(fig, title, path, dpi=110, announce=True)
 
 
-def parse_args(argv, doc, defaults):
-    """The example options ``--t1 --method --h --plot`` (shared with :mod:`.suav`)."""
-    parser = argparse.ArgumentParser(description=doc.split("\n\n")[0])
-    parser.add_argument("--t1", type=float, default=defaults["t1"], help="final time (s)")
-    parser.add_argument("--method", default=defaults["method"], help="lieflow method name")
-    parser.add_argument("--h", type=float, default=defaults["h"], help="fixed step (s)")
-    parser.add_argument("--plot", metavar="FILE", help="write the path and attitude to FILE (PNG)")
-    return parser.parse_args(argv)
+def pose_error_text(q_ref, q) -> str:
+    """``error against DOP853 at t1: attitude ... rad, position ... m`` of two poses ``(4, 4)``."""
+    angle, distance = pose_error(q_ref, q)
+    return f"error against DOP853 at t1: attitude {angle:.2e} rad, position {distance:.2e} m"
 
 
-def simulate_and_summarise(argv, doc, run_flight, calls="accel calls"):
-    """Shared head of the aircraft examples' ``main``: parse, fly, print the summary."""
-    args = parse_args(argv, doc, {"t1": T1, "method": "rkmk4_opt", "h": 0.01})
-    print(doc.split("\n\n")[0])
-    start = time.perf_counter()
-    sol = run_flight(args.method, args.h, args.t1)
-    seconds = time.perf_counter() - start
+def fly(doc: str, run_flight, method: str, h: float, t1: float, plot=None,
+        calls: str = "accel calls"):
+    """Shared head of the aircraft examples' :func:`simulate`: fly, print cost and summary.
+
+    matplotlib is checked first if ``plot`` (a file for the figure) is given.
+
+    Parameters
+    ----------
+    doc : str
+        The example's docstring; its first paragraph is printed as the title.
+    run_flight : callable
+        ``run_flight(method, h, t1)`` -> a flight (a second-order solution on SE(3)).
+    method : str
+    h, t1 : float
+    plot : str or path-like, optional
+    calls : str
+        What ``nfev`` counts, for the cost line.
+
+    Returns
+    -------
+    lieflow.second_order.SecondOrderSolution
+
+    Raises
+    ------
+    SystemExit
+        With the solver's message if the flight failed.
+    """
+    begin_simulation(doc, plot)
+    sol, seconds = timed(run_flight, method, h, t1)
     if not sol.success:
         raise SystemExit(sol.message)
-    print(f"{args.method}, h = {args.h:g}, t in [0, {args.t1:g}]: {len(sol.t) - 1} steps, "
+    print(f"{method}, h = {h:g}, t in [0, {t1:g}]: {len(sol.t) - 1} steps, "
           f"{sol.nfev} {calls}, {seconds:.2f} s")
-    for key, value in summary(sol).items():
-        print(f"  {key}: {value}")
-    return args, sol
+    print_lines(summary(sol))
+    return sol
+
+
+def study() -> Study:
+    """The convergence study of ``lieflow convergence multirotor``: the hover and the first
+    half of the blend into the turn, t in [0, T_TURN], against :func:`reference_solution`."""
+    return second_order_study(run, reference_solution, T_TURN,
+                              f"multirotor on SE(3) x| se(3) (seed Example 2), t in [0, {T_TURN:g}]")
+
+
+def simulate(t1: float = T1, method: str = "rkmk4_opt", h: float = 0.01, plot=None):
+    """Fly, print the summary and the error against DOP853, draw the flight into ``plot``.
+
+    Parameters
+    ----------
+    t1, h : float
+        Final time and fixed step (s).
+    method : str
+    plot : str or path-like, optional
+        Write :func:`draw_flight` to this file (matplotlib is checked first).
+
+    Returns
+    -------
+    lieflow.second_order.SecondOrderSolution
+    """
+    sol = fly(__doc__, run, method, h, t1, plot)
+    print("  " + pose_error_text(reference_solution(t1).g[-1], sol.g[-1]))
+    if plot:
+        draw_flight(sol, plot, f"multirotor (seed Example 2), {method}, h = {h:g}")
+    return sol
 
 
 def main(argv=None):
-    args, sol = simulate_and_summarise(argv, __doc__, run)
-    ref = reference_solution(args.t1)
-    angle, distance = pose_error(ref.g[-1], sol.g[-1])
-    print(f"  error against DOP853 at t1: attitude {angle:.2e} rad, position {distance:.2e} m")
-    if args.plot:
-        plot(sol, args.plot, f"multirotor (seed Example 2), {args.method}, h = {args.h:g}")
-        print(f"wrote {args.plot}")
+    """``python -m lieflow.examples.multirotor [--t1 T] [--method M] [--h H] [--plot FILE]``."""
+    example_main(argv, simulate, __doc__, "write the path and attitude to FILE (PNG)")
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@ action of SO(2), ``hat(omega) = [[0, -omega], [omega, 0]]``).
   SciPy DOP853 reference (rtol = atol = 1e-13) on R^2. The Lie methods keep
   ``|s| = 1`` to round-off; classical RK4 on R^2 does not.
 
-Run ``python -m lieflow.examples.pendulum``.
+Run ``python -m lieflow.examples.pendulum`` for a comparison of methods, or
+``lieflow simulate pendulum`` (:func:`simulate`) and ``lieflow convergence pendulum``
+(:func:`study`).
 """
 
 from __future__ import annotations
@@ -19,7 +21,9 @@ from scipy.integrate import solve_ivp
 
 from ..actions import LeftAction
 from ..groups import SO2
+from ..plotting import curves, ensure_plotting, pair
 from ..solve import solve
+from .studies import HS, METHODS, Study, distance, report, timed
 
 S0 = np.array([1.0, 0.0])
 ACTION = LeftAction(SO2)
@@ -48,6 +52,50 @@ def reference(t1: float) -> np.ndarray:
         return np.array([-w * s[1], w * s[0]])
 
     return solve_ivp(rhs, (0.0, t1), S0, method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
+
+
+def run(method: str = "rkmk4", h: float = 0.05, t1: float = 10.0):
+    """:func:`varying_speed` from ``S0`` over ``[0, t1]``: a solution with ``y`` ``(K, 2)``."""
+    return solve(varying_speed, S0, (0.0, t1), h=h, method=method, action=ACTION)
+
+
+def study() -> Study:
+    """The convergence study of ``lieflow convergence pendulum``: ``s(10)`` against
+    :func:`reference`, error ``||s - s_ref||``."""
+    return Study(lambda method, h: run(method, h, 10.0).y[-1], lambda: reference(10.0), distance,
+                 METHODS, HS, "seed Example 1 on S^1, omega = 1 + 0.5 x + 0.3 sin t, "
+                 "t in [0, 10]; reference DOP853 (rtol = atol = 1e-13)")
+
+
+def simulate(t1: float = 10.0, method: str = "rkmk4", h: float = 0.05, plot=None) -> None:
+    """Run :func:`run`, print a summary (final state, error, distance from S^1), draw it.
+
+    Parameters
+    ----------
+    t1, h : float
+        Final time and fixed step.
+    method : str
+    plot : str or path-like, optional
+        Write the components of ``s(t)`` and ``|s| - 1`` against ``t`` to this file
+        (matplotlib is checked first).
+    """
+    ensure_plotting(plot)
+    sol, seconds = timed(run, method, h, t1)
+    radius = np.linalg.norm(sol.y, axis=1)
+    report("pendulum on S^1 (seed Example 1), SO(2) acting on s = (x, y)", sol, seconds, {
+        "s(t1)": np.array2string(sol.y[-1], precision=6),
+        "error against DOP853": f"{distance(reference(t1), sol.y[-1]):.2e}",
+        "max | |s| - 1 |": f"{np.max(np.abs(radius - 1)):.1e}"})
+    if plot:
+        def components(ax):
+            curves(ax, sol.t, sol.y, ("x", "y"), xlabel="t", ylabel="s(t)",
+                   title="position on the circle")
+
+        def defect(ax):
+            ax.plot(sol.t, radius - 1)
+            ax.set(xlabel="t", ylabel="|s| - 1", title="distance from S^1")
+
+        pair(plot, f"pendulum, {sol.method}, h = {h:g}", components, defect)
 
 
 def main(t1: float = 10.0, hs=(0.2, 0.1, 0.05, 0.025)):

@@ -19,14 +19,13 @@ Run ``python -m lieflow.examples.pendulum2 [--t1 T] [--method M] [--h H] [--plot
 
 from __future__ import annotations
 
-import argparse
-
 import numpy as np
 from scipy.special import ellipk
 
 from ..groups.so2 import SO2
-from ..second_order import solve_second_order
-from .example23 import METHODS  # the methods every example compares
+from ..plotting import pair
+from ..second_order import solve_embedded, solve_second_order
+from .studies import METHODS, Study, begin_simulation, example_main, second_order_study
 
 GRAVITY = 9.81
 LENGTH = 1.0
@@ -82,48 +81,84 @@ def period(sol):
     return (times[-1] - times[0]) / (len(times) - 1) if len(times) >= 2 else np.nan
 
 
-def main(argv=None):
-    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("--t1", type=float, default=T1)
-    parser.add_argument("--method", default=None, help="one method (default: a comparison)")
-    parser.add_argument("--h", type=float, default=None, help="fixed step (default: several)")
-    parser.add_argument("--plot", metavar="FILE", help="write theta(t) and the energy error (PNG)")
-    args = parser.parse_args(argv)
-    print(__doc__.split("\n\n")[0])
-    T = exact_period()
-    print(f"theta0 = {THETA0:g} rad, g/L = {GRAVITY / LENGTH:g}, t in [0, {args.t1:g}]; "
-          f"exact period {T:.15f} s (linear: {2 * np.pi * np.sqrt(LENGTH / GRAVITY):.6f} s)\n")
-    methods = [args.method] if args.method else list(METHODS)
-    hs = [args.h] if args.h else [0.04, 0.02, 0.01]
+def reference_solution(t1: float = T1, t_eval=None):
+    """SciPy DOP853 (rtol = atol = 1e-13) on the embedded system from rest at ``THETA0``."""
+    return solve_embedded(accel, SO2.exp(np.array([THETA0])), np.zeros(1), (0.0, t1), SO2,
+                          t_eval=t_eval)
+
+
+def study() -> Study:
+    """The convergence study of ``lieflow convergence pendulum2``: ``(R, w)`` at ``T1``
+    against :func:`reference_solution`."""
+    return second_order_study(run, reference_solution, T1,
+                              f"pendulum on TSO(2), theta0 = {THETA0:g}, t in [0, {T1:g}]")
+
+
+def _table(methods, hs, t1: float, T: float) -> dict:
+    """Print energy drift, period error and ``|det R - 1|`` per run; ``{(method, h): sol}``."""
     print(f"{'method':<10} {'h':>6} {'max|E - E0|':>12} {'period error':>13} {'|det R - 1|':>12}")
     runs = {}
     for name in methods:
         for h in hs:
-            sol = runs[name, h] = run(name, h, args.t1)
+            sol = runs[name, h] = run(name, h, t1)
             E = energy(sol)
             det = np.max(np.abs(np.linalg.det(sol.g) - 1.0))
             print(f"{name:<10} {h:>6g} {np.max(np.abs(E - E[0])):>12.2e} {period(sol) - T:>13.2e} "
                   f"{det:>12.1e}")
-    if args.plot:
-        import matplotlib
-        matplotlib.use("Agg")
-        from matplotlib.figure import Figure
+    return runs
 
-        sol = runs[args.method or "rkmk4", hs[-1]]
-        fig = Figure(figsize=(11, 4.5), layout="constrained")
-        ax1, ax2 = fig.subplots(1, 2)
-        ax1.plot(sol.t, angle(sol))
+
+def draw(sol, path, T: float, h: float):
+    """``theta(t)`` with its downward crossings, and the energy error, saved to ``path``."""
+    def angles(ax):
+        ax.plot(sol.t, angle(sol))
         for tc in crossings(sol):
-            ax1.axvline(tc, color="grey", lw=0.5)
-        ax1.set(xlabel="t (s)", ylabel="theta (rad)",
-                title=f"angle (grey: downward crossings; T = {T:.4f} s)")
-        ax2.plot(sol.t, energy(sol) - energy(sol)[0])
-        ax2.set(xlabel="t (s)", ylabel="E - E0", title="energy error")
-        for ax in (ax1, ax2):
-            ax.grid(True, alpha=0.4)
-        fig.suptitle(f"pendulum on SO(2) x| so(2), {sol.method}, h = {hs[-1]:g}")
-        fig.savefig(args.plot, dpi=110)
-        print(f"wrote {args.plot}")
+            ax.axvline(tc, color="grey", lw=0.5)
+        ax.set(xlabel="t (s)", ylabel="theta (rad)",
+               title=f"angle (grey: downward crossings; T = {T:.4f} s)")
+
+    def energy_error(ax):
+        ax.plot(sol.t, energy(sol) - energy(sol)[0])
+        ax.set(xlabel="t (s)", ylabel="E - E0", title="energy error")
+
+    return pair(path, f"pendulum on SO(2) x| so(2), {sol.method}, h = {h:g}", angles,
+                energy_error, dpi=110)
+
+
+def simulate(t1: float = T1, method=None, h=None, plot=None) -> dict:
+    """Print the energy drift and period error of a run or a comparison; draw one run.
+
+    Parameters
+    ----------
+    t1 : float
+        Final time.
+    method : str, optional
+        One method (default: every method of :data:`METHODS`).
+    h : float, optional
+        One fixed step (default: 0.04, 0.02 and 0.01).
+    plot : str or path-like, optional
+        Write :func:`draw` of ``method`` (default rkmk4) at the smallest step to this
+        file (matplotlib is checked first).
+
+    Returns
+    -------
+    dict
+        ``{(method, h): SecondOrderSolution}``.
+    """
+    begin_simulation(__doc__, plot)
+    T = exact_period()
+    print(f"theta0 = {THETA0:g} rad, g/L = {GRAVITY / LENGTH:g}, t in [0, {t1:g}]; "
+          f"exact period {T:.15f} s (linear: {2 * np.pi * np.sqrt(LENGTH / GRAVITY):.6f} s)\n")
+    hs = [h] if h else [0.04, 0.02, 0.01]
+    runs = _table([method] if method else list(METHODS), hs, t1, T)
+    if plot:
+        draw(runs[method or "rkmk4", hs[-1]], plot, T, hs[-1])
+    return runs
+
+
+def main(argv=None):
+    """``python -m lieflow.examples.pendulum2 [--t1 T] [--method M] [--h H] [--plot FILE]``."""
+    example_main(argv, simulate, __doc__, "write theta(t) and the energy error (PNG)")
 
 
 if __name__ == "__main__":

@@ -7,7 +7,9 @@ conserved by every Lie method to round-off, since each step is a rotation; the e
 ``H = sum m_i^2 / (2 I_i)`` is not an invariant of the methods and its error falls at
 the method's order.
 
-Run ``python -m lieflow.examples.rigid_body``.
+Run ``python -m lieflow.examples.rigid_body`` for a comparison of methods, or
+``lieflow simulate rigid-body`` (:func:`simulate`) and ``lieflow convergence rigid-body``
+(:func:`study`).
 """
 
 from __future__ import annotations
@@ -15,8 +17,10 @@ from __future__ import annotations
 import numpy as np
 
 from ..actions import LeftAction
-from ..solve import solve
 from ..groups import SO3
+from ..plotting import curves, ensure_plotting, pair
+from ..solve import solve
+from .studies import HS, METHODS, Study, distance, report, timed
 
 INERTIA = np.array([2.0, 1.0, 2.0 / 3.0])
 M0 = np.array([np.cos(1.1), 0.0, np.sin(1.1)])
@@ -38,6 +42,47 @@ def energy(m):
 def run(method="rkmk4", h=0.1, t1=10.0):
     """Solution of the free rigid body from ``M0``."""
     return solve(generator, M0, (0.0, t1), h=h, method=method, action=ACTION)
+
+
+def study() -> Study:
+    """The convergence study of ``lieflow convergence rigid-body``: ``m(10)`` against the
+    published :data:`M_AT_10`, error ``||m - m_ref||``."""
+    return Study(lambda method, h: run(method, h).y[-1], lambda: M_AT_10, distance, METHODS, HS,
+                 "free rigid body on S^2, t in [0, 10]; reference: the published m(10)")
+
+
+def simulate(t1: float = 10.0, method: str = "rkmk4", h: float = 0.05, plot=None) -> None:
+    """Run :func:`run`, print a summary (final ``m``, energy and Casimir errors), draw it.
+
+    Parameters
+    ----------
+    t1, h : float
+        Final time and fixed step; at ``t1 = 10`` the error against :data:`M_AT_10` is
+        printed too.
+    method : str
+    plot : str or path-like, optional
+        Write the components of ``m(t)`` and ``H - H0`` against ``t`` to this file
+        (matplotlib is checked first).
+    """
+    ensure_plotting(plot)
+    sol, seconds = timed(run, method, h, t1)
+    dH = energy(sol.y) - energy(M0)
+    lines = {"m(t1)": np.array2string(sol.y[-1], precision=6),
+             "max |H - H0|": f"{np.max(np.abs(dH)):.2e}",
+             "max | |m| - 1 |": f"{np.max(np.abs(np.linalg.norm(sol.y, axis=1) - 1)):.1e}"}
+    if t1 == 10.0:
+        lines["error against the published m(10)"] = f"{distance(M_AT_10, sol.y[-1]):.2e}"
+    report("free rigid body on S^2, SO(3) acting on the body angular momentum m", sol, seconds, lines)
+    if plot:
+        def components(ax):
+            curves(ax, sol.t, sol.y, ("m1", "m2", "m3"), xlabel="t", ylabel="m(t)",
+                   title="body angular momentum")
+
+        def energy_error(ax):
+            ax.plot(sol.t, dH)
+            ax.set(xlabel="t", ylabel="H - H0", title="energy error")
+
+        pair(plot, f"free rigid body, {sol.method}, h = {h:g}", components, energy_error)
 
 
 def main(t1: float = 10.0, hs=(0.2, 0.1, 0.05)):

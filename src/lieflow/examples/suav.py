@@ -24,13 +24,13 @@ Run ``python -m lieflow.examples.suav [--t1 T] [--method M] [--h H] [--plot FILE
 
 from __future__ import annotations
 
-
 import numpy as np
 
 from ..groups.se3 import SE3
 from ..second_order import SecondOrderSolution, TangentBundle
 from ..solve import solve
 from . import multirotor
+from .studies import Study, example_main, second_order_study
 
 INERTIA = multirotor.INERTIA
 #: SE(3) x| se(3), left trivialised, acting on itself from the right.
@@ -59,19 +59,33 @@ def agreement(a, b):
     return float(np.max(angle)), float(np.max(distance))
 
 
-def main(argv=None):
-    args, sol = multirotor.simulate_and_summarise(argv, __doc__, run, calls="generator calls")
-    ref = multirotor.reference_solution(args.t1)
-    velocity = multirotor.run(args.method, args.h, args.t1)
+def study() -> Study:
+    """The convergence study of ``lieflow convergence suav``: as :func:`multirotor.study`,
+    against the velocity form's DOP853 reference."""
+    return second_order_study(run, multirotor.reference_solution, multirotor.T_TURN,
+                              "sUAV in momentum form (seed Example 24), "
+                              f"t in [0, {multirotor.T_TURN:g}]")
+
+
+def simulate(t1: float = multirotor.T1, method: str = "rkmk4_opt", h: float = 0.01, plot=None):
+    """:func:`multirotor.simulate` in momentum form (same parameters, same return): also
+    prints the velocity form's error and the largest gap between the two flights."""
+    sol = multirotor.fly(__doc__, run, method, h, t1, plot, calls="generator calls")
+    ref = multirotor.reference_solution(t1)
+    velocity = multirotor.run(method, h, t1)
     for name, flight in (("momentum form (this example)", sol), ("velocity form (multirotor)", velocity)):
-        angle, distance = multirotor.pose_error(ref.g[-1], flight.g[-1])
-        print(f"  {name}: error against DOP853 at t1: attitude {angle:.2e} rad, position {distance:.2e} m")
+        print(f"  {name}: {multirotor.pose_error_text(ref.g[-1], flight.g[-1])}")
     angle, distance = agreement(sol, velocity)
     print(f"  the two formulations differ by at most {angle:.2e} rad and {distance:.2e} m along the flight")
-    if args.plot:
-        multirotor.plot(sol, args.plot, f"sUAV on SE(3) x| se(3) (seed Example 24), {args.method}, "
-                        f"h = {args.h:g}")
-        print(f"wrote {args.plot}")
+    if plot:
+        multirotor.draw_flight(sol, plot, f"sUAV on SE(3) x| se(3) (seed Example 24), {method}, "
+                               f"h = {h:g}")
+    return sol
+
+
+def main(argv=None):
+    """``python -m lieflow.examples.suav [--t1 T] [--method M] [--h H] [--plot FILE]``."""
+    example_main(argv, simulate, __doc__, "write the path and attitude to FILE (PNG)")
 
 
 if __name__ == "__main__":

@@ -1,0 +1,22 @@
+"""The studies and simulations that the examples expose, by their command-line names.
+
+``lieflow convergence PROBLEM`` runs ``STUDIES[PROBLEM]()`` (a
+:class:`lieflow.examples.studies.Study`); ``lieflow simulate EXAMPLE`` calls
+``SIMULATIONS[EXAMPLE](t1=..., method=..., h=..., plot=...)`` with the options given.
+"""
+
+from __future__ import annotations
+
+from . import example23, free_rigid_body, heavy_top, multirotor, pendulum, pendulum2, rigid_body, suav
+
+#: ``{name: study}``: each ``study()`` returns a :class:`lieflow.examples.studies.Study`.
+STUDIES = {"example23": example23.study, "pendulum": pendulum.study,
+           "rigid-body": rigid_body.study, "multirotor": multirotor.study, "suav": suav.study,
+           "pendulum2": pendulum2.study, "heavy-top": heavy_top.study,
+           "free-rigid-body": free_rigid_body.study}
+
+#: ``{name: simulate}``: each prints its summary and, with ``plot=FILE``, draws its figure.
+SIMULATIONS = {"multirotor": multirotor.simulate, "suav": suav.simulate,
+               "pendulum": pendulum.simulate, "rigid-body": rigid_body.simulate,
+               "pendulum2": pendulum2.simulate, "heavy-top": heavy_top.simulate,
+               "free-rigid-body": free_rigid_body.simulate}
