@@ -17,7 +17,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
-from lieflow.groups import _coefficients as coef
+from lieflow.groups import coefficients as coef
 from lieflow.groups.base import bernoulli_coefficients
 from lieflow.groups.matrix import MatrixGroup
 from lieflow.groups.se2 import SE2

@@ -6,7 +6,7 @@ import mpmath as mp
 import numpy as np
 import pytest
 
-from lieflow.groups import _coefficients as coef
+from lieflow.groups import coefficients as coef
 
 pytestmark = pytest.mark.filterwarnings("error")
 
