@@ -24,6 +24,7 @@ import pytest
 import scipy.linalg
 from scipy.special import bernoulli, factorial
 
+from convergence import log_slope
 from group_list import GROUPS
 from lieflow.groups.matrix import GL, SO, MatrixGroup
 from lieflow.groups.product import DirectProduct
@@ -293,12 +294,13 @@ def test_truncated_series(case, side, kind):
             assert np.all(errors < 1e-14)  # ad_u^k* v = 0 (abelian): truncation is exact
             continue
         # smallest error ~ 0.05^6 / 30240 ~ 5e-13 >> round-off, so the fit is clean
-        slope = np.polyfit(np.log(ts), np.log(errors), 1)[0]
+        slope = log_slope(ts, errors)
         assert abs(slope - k_star) < 0.3, f"order={q}: error ~ |u|^{slope:.2f}, want {k_star}"
 
 
 # --- batching and membership ------------------------------------------------------------
 @CASES
+@pytest.mark.slow
 def test_batching(case):
     G = case.group
     u = algebra(case, "generic", shape=(4, 3))

@@ -15,12 +15,15 @@ from lieflow.methods import METHODS
 from lieflow.second_order import (SecondOrderSolution, TangentBundle, solve_embedded,
                                   solve_second_order)
 
+from convergence import allowance, assert_order, log_slope, observed_order
+
 SO3, SE3 = lf.SO3, lf.SE3
 #: Ralston's third-order tableau: not shipped, so it stands for "any lf.RKMK(tableau)".
 RALSTON3 = lf.RKMK(lf.ButcherTableau(a=[[0, 0, 0], [1 / 2, 0, 0], [0, 3 / 4, 0]],
                                      b=[2 / 9, 1 / 3, 4 / 9], c=[0, 1 / 2, 3 / 4], order=3,
                                      name="ralston3"))
-ORDER_METHODS = ["lie_euler", "rkmk4", "rkmk4_opt", "rkmk6", RALSTON3, "cg3", "cf4", "rk4"]
+#: Every registered method, and one tableau that is not registered.
+ORDER_METHODS = sorted(METHODS) + [RALSTON3]
 
 
 def method_id(method):
@@ -36,19 +39,15 @@ def state_error(sol, ref):
     return np.linalg.norm(np.concatenate([(sol.g[-1] - ref.g[-1]).ravel(), sol.w[-1] - ref.w[-1]]))
 
 
-def observed_order(run, ref, ns, floor=1e-11):
-    """Fitted slope of log(error) against log(steps), with the errors; ``run(n)`` -> solution.
-
-    ``floor``: the finest error must stay above it, well clear of the reference's error.
-    """
-    errors = []
-    for n in ns:
+def fitted_order(run, ref, ns, window):
+    """(order, errors) over all of ``ns``, whose errors must lie inside ``window``;
+    ``run(n)`` -> solution."""
+    def error(n):
         sol = run(n)
         assert sol.success, sol.message
-        errors.append(state_error(sol, ref))
-    errors = np.array(errors)
-    assert errors[-1] > floor, f"finest error {errors[-1]:.1e} is at the reference's accuracy"
-    return -np.polyfit(np.log(ns), np.log(errors), 1)[0], errors
+        return state_error(sol, ref)
+
+    return observed_order(error, ns, window, fit=len(ns))
 
 
 # --- the generator is the product rule (ERRATA 10) ----------------------------------
@@ -78,12 +77,15 @@ def test_generator_reproduces_the_second_order_ode(G, side, formulation):
 # --- references -------------------------------------------------------------------
 
 
-@pytest.fixture(scope="module")
-def top_reference():
-    return heavy_top.reference_solution(TOP_T1)
-
-
 TOP_T1 = 0.1
+#: the fast top over [0, 0.1] and, for the methods whose allowance says ``long``, over
+#: [0, 0.4] (the published interval)
+TOP_LONG_T1 = 4 * TOP_T1
+
+
+@pytest.fixture(scope="module")
+def top_references():
+    return {t1: heavy_top.reference_solution(t1) for t1 in (TOP_T1, TOP_LONG_T1)}
 
 
 def test_embedded_reference_matches_the_published_heavy_top():
@@ -96,19 +98,37 @@ def test_embedded_reference_matches_the_published_heavy_top():
 
 # --- order of every method --------------------------------------------------------
 
-#: Step counts over [0, 0.1] on the fast top (omega3 = 100): in the asymptotic range and
-#: above the reference's ~1e-12 on every method.
-TOP_NS = {1: 256, 3: 16, 4: 32, 6: 4}
+#: The fit's window on the top: above 1e-11 the DOP853 reference (1.5e-12 at t = 0.4,
+#: 4e-13 at 0.1, measured as the finest errors' floor) moves a slope by < 0.05; below
+#: 0.1 every method is in its asymptotic range at the step counts below (measured
+#: successive slopes within 0.05 of the order, both formulations).
+TOP_WINDOW = (1e-11, 0.1)
+#: Step counts by stated order over [0, 0.1], and over [0, 0.4] for the methods whose
+#: allowance says ``long``: there rkmk87 shows 9 at the steps of rkmk45 and reaches the
+#: reference's floor within three halvings, so two points.
+TOP_NS = {1: (256, 512, 1024, 2048), 2: (32, 64, 128, 256), 3: (16, 32, 64, 128),
+          4: (32, 64, 128, 256), 6: (8, 16, 32, 64)}
+TOP_LONG_NS = {5: (32, 64, 128), 8: (32, 64)}
+#: cases over a second each (measured, 2 cores): in the full run only
+SLOW_ON_THE_TOP = ("rkmk45", "rkmk87", "rkmk4", "rkmk_rk38", "cf43", "rkmk6", "rkmk23")
+SLOW_ON_SE3 = ("rkmk45", "rkmk87")
 
 
-@pytest.mark.parametrize("formulation", ["semidirect", "direct"])
-@pytest.mark.parametrize("method", ORDER_METHODS, ids=method_id)
-def test_order_on_the_heavy_top(method, formulation, top_reference):
-    p = order_of(method)
-    ns = TOP_NS[p] * 2 ** np.arange(4)
-    slope, errors = observed_order(
-        lambda n: heavy_top.run(method, TOP_T1 / n, TOP_T1, formulation), top_reference, ns)
-    assert abs(slope - p) < 0.3, f"slope {slope:.2f}, errors {errors}"
+def order_cases(methods, formulations, slow=()):
+    """One param per (method, formulation), marked ``slow`` for the methods in ``slow``."""
+    return [pytest.param(m, f, id=f"{method_id(m)}-{f}",
+                         marks=[pytest.mark.slow] if method_id(m) in slow else [])
+            for m in methods for f in formulations]
+
+
+@pytest.mark.parametrize("method, formulation", order_cases(
+    ORDER_METHODS, ["semidirect", "direct"], slow=SLOW_ON_THE_TOP))
+def test_order_on_the_heavy_top(method, formulation, top_references):
+    p, allow = order_of(method), allowance(method_id(method))
+    t1, ns = (TOP_LONG_T1, TOP_LONG_NS[p]) if allow.long else (TOP_T1, TOP_NS[p])
+    slope, errors = fitted_order(lambda n: heavy_top.run(method, t1 / n, t1, formulation),
+                                 top_references[t1], ns, TOP_WINDOW)
+    assert_order(slope, p, f"{method_id(method)} ({formulation}) on the top", errors, allow)
 
 
 def spatial_accel(t, g, w):
@@ -117,14 +137,28 @@ def spatial_accel(t, g, w):
                      0.5 * np.cos(2 * t) * w[1], -0.4 * g[1, 2] + 0.1 * w[5], 0.3 * w[3] * w[2]])
 
 
-@pytest.mark.parametrize("method", ["rkmk4", "rkmk4_opt", "cf4"])
-def test_order_with_spatial_velocity(method):
+#: The fit's window on SE(3): the reference's floor is 1.2e-13 at t = 4 (rkmk87's finest
+#: error), so 1e-12 moves a slope by < 0.05; below 0.1 the step counts below are
+#: asymptotic (successive slopes within 0.05 of the order, lie_euler's within 0.02).
+SPATIAL_WINDOW = (1e-12, 0.1)
+#: Step counts by stated order over [0, 1], and over [0, 4] for ``long``.
+SPATIAL_NS = {1: (32, 64, 128, 256), 2: (8, 16, 32, 64), 3: (4, 8, 16, 32),
+              4: (8, 16, 32, 64), 6: (2, 4, 8, 16)}
+SPATIAL_LONG_NS = {5: (16, 32, 64), 8: (8, 16, 32)}
+
+
+@pytest.mark.parametrize("method, formulation", order_cases(
+    sorted(METHODS), ["semidirect"], slow=SLOW_ON_SE3))
+def test_order_with_spatial_velocity(method, formulation):
+    p, allow = order_of(method), allowance(method)
+    t1, ns = (4.0, SPATIAL_LONG_NS[p]) if allow.long else (1.0, SPATIAL_NS[p])
     g0, w0 = SE3.exp(np.array([0.2, -0.1, 0.4, 0.5, 0.3, -0.2])), np.array([1.0, 0.5, -0.3, 0.4, -0.6, 0.8])
-    ref = solve_embedded(spatial_accel, g0, w0, (0.0, 1.0), SE3, side="right")
-    slope, errors = observed_order(
-        lambda n: solve_second_order(spatial_accel, g0, w0, (0.0, 1.0), h=1.0 / n, group=SE3,
-                                     method=method, side="right"), ref, 8 * 2 ** np.arange(4))
-    assert abs(slope - 4) < 0.3, f"slope {slope:.2f}, errors {errors}"
+    ref = solve_embedded(spatial_accel, g0, w0, (0.0, t1), SE3, side="right")
+    slope, errors = fitted_order(
+        lambda n: solve_second_order(spatial_accel, g0, w0, (0.0, t1), h=t1 / n, group=SE3,
+                                     method=method, side="right", formulation=formulation),
+        ref, ns, SPATIAL_WINDOW)
+    assert_order(slope, p, f"{method} on SE(3), spatial velocity", errors, allow)
 
 
 def test_rk4_on_the_direct_product_is_classical_rk4():
@@ -168,7 +202,7 @@ def test_free_body_energy_error_at_the_method_order(method, formulation):
     on G x| g the coupled update can do better (rkmk4_opt and cf4 measure 5 here)."""
     dH = [np.max(np.abs(frb.invariants(frb.run(method, h, 10.0, formulation))["H"] - frb.H_EXACT))
           for h in (0.05, 0.025)]
-    slope, p = np.log2(dH[0] / dH[1]), METHODS[method].order
+    slope, p = log_slope([0.05, 0.025], dH), METHODS[method].order
     assert slope > p - 0.3, dH
     if formulation == "direct":
         assert slope < p + 0.3, dH
@@ -181,6 +215,7 @@ def test_free_body_matches_the_exact_solution():
     np.testing.assert_allclose(frb.exact_momentum(10.0), rigid_body.M_AT_10, atol=2e-15)
 
 
+@pytest.mark.slow
 def test_rotation_stays_on_so3_for_1e5_steps():
     sol = frb.run("lie_euler", 1e-3, 100.0, "direct")
     assert len(sol.t) == 100_001
@@ -188,6 +223,7 @@ def test_rotation_stays_on_so3_for_1e5_steps():
     assert frb.orthogonality(sol) <= 1e-12
 
 
+@pytest.mark.slow
 def test_heavy_top_invariants_converge():
     """H, L_z and I3 omega3 (REFERENCES 7.2 values) are kept to the method's accuracy."""
     inv = heavy_top.invariants(heavy_top.run("rkmk6", 2e-3, heavy_top.T1))
@@ -196,6 +232,7 @@ def test_heavy_top_invariants_converge():
     np.testing.assert_allclose(inv["I3 omega3"], heavy_top.SPIN_EXACT, rtol=1e-12)
 
 
+@pytest.mark.slow
 def test_pendulum_period_against_the_elliptic_integral():
     sol = pendulum2.run("rkmk6", 0.02, 12.0)
     # K(m) with m = sin^2(theta0/2); passing the modulus k instead is off by 3%
@@ -319,6 +356,7 @@ def test_state_overflow_stops_cleanly():
     (heavy_top, ["--method", "rkmk4_opt", "--h", "0.004"]),
     (frb, ["--method", "cf4", "--t1", "20", "--h", "0.2"]),
 ])
+@pytest.mark.slow
 def test_example_main_prints_and_plots(module, argv, tmp_path, capsys):
     png = tmp_path / "out.png"
     module.main(argv + ["--plot", str(png)])

@@ -6,7 +6,10 @@ import pytest
 import lieflow as lf
 from lieflow.examples import heavy_top, pendulum2
 
+from convergence import log_slope
 
+
+@pytest.mark.slow
 def test_tolerance_proportionality_on_the_heavy_top():
     ref = heavy_top.reference_solution()
     R_ref = ref.g[-1]
@@ -17,7 +20,7 @@ def test_tolerance_proportionality_on_the_heavy_top():
                                     group=lf.SO3, method="rkmk45", rtol=tol, atol=tol)
         assert sol.success, sol.message
         errors.append(np.linalg.norm(sol.g[-1] - R_ref))
-    slope = np.polyfit(np.log(tols), np.log(errors), 1)[0]
+    slope = log_slope(tols, errors)
     assert 0.85 < slope < 1.25, (slope, errors)  # error proportional to the tolerance
 
 
