@@ -1,4 +1,6 @@
-"""The one list of every group the generic suite (tests/test_groups.py) runs over.
+"""The one list of every group the generic suite (tests/test_groups.py), the closed-form
+tests (tests/test_closed_forms.py, through :data:`CLOSED_FORM`) and the JAX tests
+(tests/test_groups_jax.py) run over.
 
 Each entry carries what the generic tests cannot derive from the group itself: an
 algebra direction whose rotation angle equals its length (for the hostile angle
@@ -42,6 +44,11 @@ class GroupCase:
         ``g -> g_bad`` off the group by a known amount.
     defect : str
         Text ``check(g_bad)`` must put in its message (``"<label> = <value>"``).
+    closed_form : slice or None
+        For the groups whose exp, log, dexp and dexpinv are closed forms in the rotation
+        angle (the singular coefficients of :mod:`lieflow.groups.coefficients`, checked
+        by tests/test_closed_forms.py): where the angle's coordinates sit in an algebra
+        vector. None for the series-based and the composite groups.
     """
 
     group: LieGroup
@@ -49,6 +56,7 @@ class GroupCase:
     exact_pi: bool
     perturb: Callable
     defect: str
+    closed_form: slice | None = None
 
     @property
     def id(self) -> str:
@@ -92,10 +100,10 @@ GROUPS = [
     GroupCase(GL(2), None, False, stretch_column(0.0), "singular (1 if cond(g) > 1e12) = 1"),
     GroupCase(GL(3), None, False, stretch_column(0.0), "singular (1 if cond(g) > 1e12) = 1"),
     GroupCase(SL(2), None, False, stretch_column(1.1), "|det g - 1| = 0.1"),
-    GroupCase(SO2, np.array([1.0]), True, _ORTHO, "||R^T R - I|| = 0.1"),
-    GroupCase(SO3, _AXIS, True, _ORTHO, "||R^T R - I|| = 0.1"),
-    GroupCase(SE2, _SE2_ROT, True, _ORTHO, "||R^T R - I|| = 0.1"),
-    GroupCase(SE3, _SE3_ROT, True, _ORTHO, "||R^T R - I|| = 0.1"),
+    GroupCase(SO2, np.array([1.0]), True, _ORTHO, "||R^T R - I|| = 0.1", slice(0, 1)),
+    GroupCase(SO3, _AXIS, True, _ORTHO, "||R^T R - I|| = 0.1", slice(0, 3)),
+    GroupCase(SE2, _SE2_ROT, True, _ORTHO, "||R^T R - I|| = 0.1", slice(2, 3)),
+    GroupCase(SE3, _SE3_ROT, True, _ORTHO, "||R^T R - I|| = 0.1", slice(3, 6)),
     GroupCase(Rn(3), None, False, stretch_column(1.1), "||upper-left block - I|| = 0.1"),
     GroupCase(DirectProduct(SO3, Rn(3)), np.concatenate([_AXIS, [0.2, 0.1, -0.3]]), True,
               _ORTHO, f"factor 0 ({SO3.name}): ||R^T R - I|| = 0.1"),
@@ -112,3 +120,6 @@ GROUPS = [
     GroupCase(SemidirectProduct(GL(2), "right"), None, False, bump(2, 0),
               "||lower-left block|| = 0.1"),
 ]
+
+#: The closed-form groups (tests/test_closed_forms.py), selected from the one list.
+CLOSED_FORM = [case for case in GROUPS if case.closed_form is not None]

@@ -17,21 +17,28 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial.transform import Rotation
 
+from group_list import CLOSED_FORM
 from lieflow.groups import coefficients as coef
 from lieflow.groups.base import bernoulli_coefficients
 from lieflow.groups.matrix import MatrixGroup
-from lieflow.groups.se2 import SE2
 from lieflow.groups.se3 import SE3
-from lieflow.groups.so2 import SO2
 from lieflow.groups.so3 import SO3
 
 pytestmark = pytest.mark.filterwarnings("error")
 
-GROUPS = [SO2, SO3, SE2, SE3]
+GROUPS = [case.group for case in CLOSED_FORM]
 IDS = [G.name for G in GROUPS]
 GENERIC = {G.name: MatrixGroup(G.hat(np.eye(G.dim)), name=f"generic {G.name}") for G in GROUPS}
 # where the rotation coordinates sit in each algebra vector
-ROTATION = {"SO(2)": slice(0, 1), "SO(3)": slice(0, 3), "SE(2)": slice(2, 3), "SE(3)": slice(3, 6)}
+ROTATION = {case.group.name: case.closed_form for case in CLOSED_FORM}
+#: the planar groups: one angle coordinate
+PLANAR = [G for G in GROUPS if ROTATION[G.name].stop - ROTATION[G.name].start == 1]
+
+
+def has_translation(G):
+    """Rigid motions: more coordinates than the rotation's."""
+    rot = ROTATION[G.name]
+    return G.dim > rot.stop - rot.start
 EPS = np.finfo(float).eps
 
 # Rotation angles that stress the singular formulas: 0, tiny, each coefficient's switch
@@ -202,7 +209,7 @@ def test_se3_log_near_and_at_pi(delta):
         assert err(x[3:], np.sign(x[3:] @ unit) * float(mp.pi - delta) * unit) <= 8 * EPS
 
 
-@pytest.mark.parametrize("G", [SO2, SE2], ids=["SO(2)", "SE(2)"])
+@pytest.mark.parametrize("G", PLANAR, ids=[G.name for G in PLANAR])
 def test_planar_log_at_pi(G):
     u = np.zeros(G.dim)
     u[ROTATION[G.name]] = np.pi
@@ -361,11 +368,11 @@ def test_check_accepts_exp_and_names_the_defect(G):
     g = G.exp(algebra(G, rng, (3,)))
     G.check(g)
     scaled = g.copy()
-    k = G.n - (G in (SE2, SE3))  # size of the rotation block
+    k = G.n - has_translation(G)  # size of the rotation block
     scaled[..., :k, :k] *= 1.001
     with pytest.raises(ValueError, match=r"R\^T R - I"):
         G.check(scaled)
-    if G in (SE2, SE3):
+    if has_translation(G):
         bad = g.copy()
         bad[..., -1, 0] = 0.1
         with pytest.raises(ValueError, match="bottom row"):
