@@ -15,7 +15,8 @@ from lieflow.methods import METHODS
 from lieflow.second_order import (SecondOrderSolution, TangentBundle, solve_embedded,
                                   solve_second_order)
 
-from convergence import allowance, assert_order, log_slope, observed_order
+import convergence
+from convergence import allowance, assert_order, log_slope
 
 SO3, SE3 = lf.SO3, lf.SE3
 #: Ralston's third-order tableau: not shipped, so it stands for "any lf.RKMK(tableau)".
@@ -23,7 +24,9 @@ RALSTON3 = lf.RKMK(lf.ButcherTableau(a=[[0, 0, 0], [1 / 2, 0, 0], [0, 3 / 4, 0]]
                                      b=[2 / 9, 1 / 3, 4 / 9], c=[0, 1 / 2, 3 / 4], order=3,
                                      name="ralston3"))
 #: Every registered method, and one tableau that is not registered.
-ORDER_METHODS = sorted(METHODS) + [RALSTON3]
+TOP_METHODS = sorted(METHODS) + [RALSTON3]
+#: One method per family and order (tests/test_aircraft.py's order test runs over these).
+ORDER_METHODS = ["lie_euler", "rkmk4", "rkmk4_opt", "rkmk6", RALSTON3, "cg3", "cf4", "rk4"]
 
 
 def method_id(method):
@@ -39,15 +42,18 @@ def state_error(sol, ref):
     return np.linalg.norm(np.concatenate([(sol.g[-1] - ref.g[-1]).ravel(), sol.w[-1] - ref.w[-1]]))
 
 
-def fitted_order(run, ref, ns, window):
-    """(order, errors) over all of ``ns``, whose errors must lie inside ``window``;
-    ``run(n)`` -> solution."""
+def observed_order(run, ref, ns, floor=1e-11, ceiling=np.inf):
+    """(order, errors) fitted over all of ``ns``; ``run(n)`` -> solution.
+
+    Every error must lie in ``(floor, ceiling)``: above the reference's accuracy, and in
+    the asymptotic range.
+    """
     def error(n):
         sol = run(n)
         assert sol.success, sol.message
         return state_error(sol, ref)
 
-    return observed_order(error, ns, window, fit=len(ns))
+    return convergence.observed_order(error, ns, (floor, ceiling), fit=len(ns))
 
 
 # --- the generator is the product rule (ERRATA 10) ----------------------------------
@@ -122,12 +128,12 @@ def order_cases(methods, formulations, slow=()):
 
 
 @pytest.mark.parametrize("method, formulation", order_cases(
-    ORDER_METHODS, ["semidirect", "direct"], slow=SLOW_ON_THE_TOP))
+    TOP_METHODS, ["semidirect", "direct"], slow=SLOW_ON_THE_TOP))
 def test_order_on_the_heavy_top(method, formulation, top_references):
     p, allow = order_of(method), allowance(method_id(method))
     t1, ns = (TOP_LONG_T1, TOP_LONG_NS[p]) if allow.long else (TOP_T1, TOP_NS[p])
-    slope, errors = fitted_order(lambda n: heavy_top.run(method, t1 / n, t1, formulation),
-                                 top_references[t1], ns, TOP_WINDOW)
+    slope, errors = observed_order(lambda n: heavy_top.run(method, t1 / n, t1, formulation),
+                                   top_references[t1], ns, *TOP_WINDOW)
     assert_order(slope, p, f"{method_id(method)} ({formulation}) on the top", errors, allow)
 
 
@@ -154,10 +160,10 @@ def test_order_with_spatial_velocity(method, formulation):
     t1, ns = (4.0, SPATIAL_LONG_NS[p]) if allow.long else (1.0, SPATIAL_NS[p])
     g0, w0 = SE3.exp(np.array([0.2, -0.1, 0.4, 0.5, 0.3, -0.2])), np.array([1.0, 0.5, -0.3, 0.4, -0.6, 0.8])
     ref = solve_embedded(spatial_accel, g0, w0, (0.0, t1), SE3, side="right")
-    slope, errors = fitted_order(
+    slope, errors = observed_order(
         lambda n: solve_second_order(spatial_accel, g0, w0, (0.0, t1), h=t1 / n, group=SE3,
                                      method=method, side="right", formulation=formulation),
-        ref, ns, SPATIAL_WINDOW)
+        ref, ns, *SPATIAL_WINDOW)
     assert_order(slope, p, f"{method} on SE(3), spatial velocity", errors, allow)
 
 
