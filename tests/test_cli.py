@@ -34,6 +34,7 @@ def errors(result, method):
     return [r["error"] for r in sorted(result["rows"], key=lambda r: -r["h"]) if r["method"] == method]
 
 
+@pytest.mark.slow
 def test_figure1_writes_files_that_parse(quick):
     out, text, result = quick
     assert (out / "figure1.png").stat().st_size > 10_000
@@ -55,6 +56,7 @@ def test_figure1_writes_files_that_parse(quick):
 
 
 @pytest.mark.parametrize("method", figure1.METHODS)
+@pytest.mark.slow
 def test_json_rows_agree_with_direct_solve(quick, method):
     result = quick[2]
     truth = np.array(result["truth"]["R"])
@@ -68,6 +70,7 @@ def test_json_rows_agree_with_direct_solve(quick, method):
         assert row["seconds"] > 0
 
 
+@pytest.mark.slow
 def test_figure_has_the_two_log_log_panels(quick):
     out, _, result = quick
     fig = figure1.plot(result)
@@ -83,11 +86,13 @@ def test_figure_has_the_two_log_log_panels(quick):
 
 
 @pytest.mark.parametrize("method", figure1.METHODS)
+@pytest.mark.slow
 def test_errors_fall_as_h_falls(quick, method):
     e = errors(quick[2], method)
     assert all(a > b for a, b in zip(e, e[1:])), e
 
 
+@pytest.mark.slow
 def test_rk4_leaves_so3_and_the_lie_methods_do_not(quick):
     rows = quick[2]["rows"]
     for h in QUICK_STEPS:

@@ -50,6 +50,7 @@ def test_transcriptions_equal_the_numpy_generators(case):
 
 @pytest.mark.parametrize("case", sorted(CASES))
 @pytest.mark.parametrize("method", sorted(METHODS))
+@pytest.mark.slow
 def test_fixed_steps_agree_with_numpy(method, case):
     gen_np, gen_jax, y0, action, t1 = CASES[case]
     if type(action).__name__ not in METHODS[method].actions:
@@ -66,6 +67,7 @@ def test_fixed_steps_agree_with_numpy(method, case):
 
 @pytest.mark.parametrize("method", ["rkmk4", "cg3", "cf4", "rkmk45", "rk4"])
 @pytest.mark.parametrize("case", ["so3_left", "sphere"])
+@pytest.mark.slow
 def test_integrate_agrees_with_numpy(method, case):
     # the functional form: equal steps of (t1 - t0) / n_steps, final state only
     gen_np, gen_jax, y0, action, t1 = CASES[case]
@@ -76,6 +78,7 @@ def test_integrate_agrees_with_numpy(method, case):
 
 @pytest.mark.parametrize("method", ADAPTIVE)
 @pytest.mark.parametrize("case", ["example23", "se3_right"])
+@pytest.mark.slow
 def test_adaptive_steps_agree_with_numpy(method, case):
     gen_np, gen_jax, y0, action, t1 = CASES[case]
     kw = dict(method=method, action=action, rtol=1e-8, atol=1e-8)
@@ -90,6 +93,7 @@ def test_adaptive_steps_agree_with_numpy(method, case):
     assert float(sol.t[-1]) == t1
 
 
+@pytest.mark.slow
 def test_adaptive_options_and_backward_integration():
     kw = dict(method="rkmk45", action=example23.ACTION, rtol=1e-7, atol=1e-7)
     for extra in (dict(first_step=1e-3), dict(max_step=0.05)):
@@ -110,6 +114,7 @@ def _event(fn, terminal=False, direction=0):
 
 @pytest.mark.parametrize("method", ADAPTIVE)
 @pytest.mark.parametrize("fixed", [False, True], ids=["adaptive", "fixed"])
+@pytest.mark.slow
 def test_dense_output_t_eval_and_events_agree_with_numpy(method, fixed):
     # the compiled steps go through the NumPy driver's recorder: the same interpolants,
     # samples and event times as the NumPy path, to the steps' round-off
@@ -131,6 +136,7 @@ def test_dense_output_t_eval_and_events_agree_with_numpy(method, fixed):
     np.testing.assert_allclose(sol.y_events[0], ref.y_events[0], rtol=0, atol=1e-11)
 
 
+@pytest.mark.slow
 def test_terminal_event_and_failure_with_dense_output():
     gen_np, gen_jax, y0, action, t1 = CASES["example23"]
     kw = dict(method="rkmk45", action=action, rtol=1e-8, atol=1e-8)
@@ -153,6 +159,7 @@ def test_terminal_event_and_failure_with_dense_output():
                                rtol=0, atol=1e-15)
 
 
+@pytest.mark.slow
 def test_second_order_t_eval_on_jax():
     from lieflow.examples import multirotor as mr
 
@@ -234,6 +241,7 @@ def test_bad_input():
         compiled.solve_jax(ex23_jax, np.eye(3), (0, 1), h=-0.1, action=action)
 
 
+@pytest.mark.slow
 def test_nan_generator_stops_and_keeps_the_steps_before():
     def gen(t, y):
         return jnp.where(t >= 0.55, jnp.nan, 1.0) * jnp.array([0.0, 0.0, 1.0])
@@ -278,6 +286,7 @@ def test_integrate_inside_jit_with_args_matches_numpy():
 
 
 @pytest.mark.parametrize("method", ["rkmk4", "cg3", "rkmk45"])
+@pytest.mark.slow
 def test_vmap_over_initial_values_equals_a_loop(method):
     rng = np.random.default_rng(3)
     R0s = lf.SO3.exp(rng.normal(size=(5, 3)))
@@ -319,6 +328,7 @@ def test_solvers_compile_with_the_cpu_options():
     assert np.isfinite(np.asarray(inner(example23.Y0))).all()
 
 
+@pytest.mark.slow
 def test_compiled_function_is_reused():
     compiled._CACHE.clear()
     for _ in range(3):  # a new LeftAction each time, as users write it
@@ -330,6 +340,7 @@ def test_compiled_function_is_reused():
 
 
 @pytest.mark.parametrize("formulation", ["direct", "semidirect"])
+@pytest.mark.slow
 def test_second_order_agrees_with_numpy(formulation):
     from lieflow.examples import multirotor as mr
 
@@ -363,6 +374,7 @@ def test_second_order_jax_needs_a_traceable_accel():
 
 @pytest.mark.parametrize("G", [lf.SemidirectProduct(lf.SO3), lf.SemidirectProduct(lf.SE3, "right")],
                          ids=lambda G: G.name)
+@pytest.mark.slow
 def test_series_to_round_off_under_jax(G):
     # the semidirect product's exact dexp/dexpinv sum a series to round-off: traced as
     # one loop, equal to the NumPy sum
@@ -444,6 +456,7 @@ def check_gradient(loss, x, rel=1e-6, delta=1e-5, atol=0.0):
 
 @pytest.mark.parametrize("field, method", [("vanishing", m) for m in GRAD_METHODS] +
                          [("example23", m) for m in ("rkmk4", "rkmk4_opt", "cf4", "cf43")])
+@pytest.mark.slow
 def test_gradients_match_finite_differences(field, method):
     """d loss / d (tangent perturbation of R0, generator parameters), one grad for both."""
     gen, R0 = (vanishing_field, np.eye(3)) if field == "vanishing" else (example23_field,
@@ -459,6 +472,7 @@ def test_gradients_match_finite_differences(field, method):
     assert np.abs(g[:3]).max() > 1e-3 and np.abs(g[3:]).max() > 1e-3
 
 
+@pytest.mark.slow
 def test_gradient_through_se3_with_pure_translation_at_the_start():
     # omega = 0 at the start: SE(3)'s c_theta, d_theta and half_cot all at theta = 0
     def gen(t, g, v):
@@ -473,6 +487,7 @@ def test_gradient_through_se3_with_pure_translation_at_the_start():
     check_gradient(loss, jnp.asarray([0.5, -0.3, 0.2]))
 
 
+@pytest.mark.slow
 def test_gradient_with_respect_to_the_final_time():
     def loss(t1):
         R = compiled.integrate(ex23_jax, example23.Y0, 0.0, t1, 20, action=lf.LeftAction(lf.SO3))
@@ -488,6 +503,7 @@ def test_gradient_with_respect_to_the_final_time():
     (lf.SE3, np.array([0.3, -0.2, 0.1, 0.0, 3.1, 0.0])),
     (lf.SO2, np.zeros(1)), (lf.SE2, np.zeros(3)), (lf.SE2, np.array([0.2, 0.1, 0.0])),
 ])
+@pytest.mark.slow
 def test_kernel_gradients_have_no_nan(group, u):
     """exp, log, dexp, dexpinv at u = 0 (every RKMK step starts there), tiny and near pi."""
     v = np.linspace(0.3, -0.4, group.dim)
@@ -510,6 +526,7 @@ def test_kernel_gradients_have_no_nan(group, u):
 # --- float32 and the public hooks --------------------------------------------------
 
 
+@pytest.mark.slow
 def test_float32_when_x64_is_off():
     code = (
         "import numpy as np, jax, lieflow as lf; from lieflow import compiled;"

@@ -148,6 +148,7 @@ def jax():
 
 
 @pytest.mark.parametrize("method", ["rkmk4", "rkmk4_opt", "cg3", "cf4", "rk4", "rkmk45"])
+@pytest.mark.slow
 def test_jax_ensemble_equals_numpy_ensemble(jax, method):
     R0s = random_rotations(5, seed=2)
     kw = dict(h=0.07, method=method, action=ACTION)
@@ -164,6 +165,7 @@ def test_jax_ensemble_equals_numpy_ensemble(jax, method):
         assert final.y.shape == (2, 5, 3, 3)
 
 
+@pytest.mark.slow
 def test_jax_ensemble_with_parameters(jax):
     jnp = jax.numpy
     gains = np.array([0.5, 1.0, 2.0, 3.0])
@@ -219,6 +221,7 @@ def test_jax_ensemble_needs_a_traceable_generator(jax):
                        (0, 1), h=0.1, action=ACTION, backend="jax")
 
 
+@pytest.mark.slow
 def test_jax_ensemble_split_over_two_cpu_devices():
     pytest.importorskip("jax")
     code = (

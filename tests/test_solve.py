@@ -47,6 +47,7 @@ def test_zero_length_span_returns_y0():
     assert sol.success and sol.t.tolist() == [2.0] and sol.y.shape == (1, 3, 3)
 
 
+@pytest.mark.slow
 def test_rkmk4_stays_on_so3_for_1e5_steps():
     sol = lf.solve(example23.generator, example23.Y0, (0.0, 10.0), h=1e-4, action=ACTION)
     R = sol.y[-1]
