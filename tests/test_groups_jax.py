@@ -18,13 +18,13 @@ import pytest
 jax = pytest.importorskip("jax", reason="the JAX tests need jax (pip install 'lieflow[jax]')")
 import jax.numpy as jnp  # noqa: E402
 
-from lieflow import compiled  # noqa: E402
+from lieflow import jax_runtime  # noqa: E402
 from lieflow.groups.matrix import MatrixGroup  # noqa: E402
 from lieflow.groups.semidirect import SemidirectProduct  # noqa: E402
 
 from group_list import GROUPS  # noqa: E402
 
-compiled.setup()  # float64, as lieflow's JAX path runs
+jax_runtime.setup()  # float64, as lieflow's JAX path runs
 
 #: Relative to max(1, |NumPy result|): the same formulas in the same order in float64;
 #: XLA may fuse, reassociate and call its own sin/cos/sqrt (each ~1 ulp), over a few

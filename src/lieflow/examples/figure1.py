@@ -26,7 +26,7 @@ import numpy as np
 
 from ..groups import SO3
 from ..plotting import PLOT_EXTRA, finish, panels, require
-from ..solve import step_times
+from ..grid import step_times
 from . import example23
 
 STEPS = (1 / 5, 1 / 10, 1 / 100, 1 / 1000, 1 / 10000)
