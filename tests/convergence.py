@@ -25,7 +25,7 @@ class Allowance:
     lower: float = 0.3
     upper: float = 0.3
     long: bool = False
-    why: str = "DESIGN.md testing policy: the slope within 0.3 of the stated order"
+    why: str = "the testing policy (ARCHITECTURE.md): the slope within 0.3 of the stated order"
 
 
 #: Methods allowed more than the default :class:`Allowance`, by registered name. A method

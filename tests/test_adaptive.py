@@ -7,6 +7,8 @@ from scipy.integrate import solve_ivp
 import lieflow as lf
 from lieflow.examples import example23, pendulum
 
+from convergence import log_slope
+
 ADAPTIVE = ["rkmk45", "rkmk23", "rkmk87", "cf43"]
 ACTION = example23.ACTION
 
@@ -25,7 +27,7 @@ def test_tolerance_proportionality_over_six_decades(method):
         sol = ex23(method, tol)
         assert sol.success, sol.message
         errors.append(example23.error(R, sol.y[-1]))
-    slope = np.polyfit(np.log(tols), np.log(errors), 1)[0]
+    slope = log_slope(tols, errors)
     # error proportional to tolerance: slope 1 (a controller with a wrong exponent
     # gives p/(p+1) or so); the global error, a sum of local errors over 10^2-10^4
     # steps, stays within a factor 30 of the tolerance
@@ -62,7 +64,7 @@ def test_interpolation_error_has_the_order_of_the_continuous_extension(method):
     # errors stay above the reference's ~1e-14
     hs = np.array([0.01, 0.005, 0.0025]) if q < 6 else np.array([0.16, 0.08, 0.04])
     errs = np.array([single_step_interpolation_error(method, h) for h in hs])
-    slope = np.polyfit(np.log(hs), np.log(errs), 1)[0]
+    slope = log_slope(hs, errs)
     # local interpolation error O(h^(q+1)) for an extension of order q
     assert abs(slope - (q + 1)) < 0.4, (slope, errs)
 

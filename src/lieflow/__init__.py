@@ -5,8 +5,8 @@
 
 from .actions import ConjugationAction, LeftAction, RightAction
 from .coordinates import CayleyCoordinates, ExpCoordinates
-from .groups import (GL, SE2, SE3, SL, SO, SO2, SO3, DirectProduct, LieGroup, MatrixGroup, Rn,
-                     SemidirectProduct)
+from . import groups
+from .groups import *  # noqa: F403  every group of groups.__all__ is lf.<name>: one export list
 from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, ExtrinsicRK, Method,
                       RKMK4Optimised, get_method, methods)
 from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
@@ -19,8 +19,7 @@ from .ensemble import solve_ensemble
 __version__ = "0.1.0"
 
 __all__ = [
-    "SO2", "SO3", "SE2", "SE3", "GL", "SL", "SO", "Rn", "DirectProduct", "SemidirectProduct",
-    "LieGroup", "MatrixGroup", "LeftAction", "RightAction", "ConjugationAction", "ExpCoordinates",
+    *groups.__all__, "LeftAction", "RightAction", "ConjugationAction", "ExpCoordinates",
     "CayleyCoordinates", "ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman",
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",

@@ -94,8 +94,7 @@ def _stack_in_rows(parts, xp, width=None):
     """``xp.stack(parts, axis=-1)`` for JAX, built as a stack of rows of at most eight
     (``width``, e.g. a matrix's row length; the last row padded), which XLA fuses with the
     entries' arithmetic into one kernel. Stacked flat, the nine entries of SO(3)'s
-    exponential were ten kernels per call, and rkmk4 on SO(3) took 2.7 us per step
-    instead of 1.5 (Example 23, one trajectory, 2-core x86-64)."""
+    exponential were ten kernels per call (figures: ``benchmarks/README.md``)."""
     n = len(parts)
     if width is None or width > _FUSED_CONCATENATE:
         width = _FUSED_CONCATENATE
