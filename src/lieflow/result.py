@@ -14,10 +14,18 @@ from typing import Any
 from .outcomes import Outcome
 
 
+@dataclass(frozen=True, kw_only=True)
 class Ended:
-    """``success`` and ``status`` of a result, read from its ``outcome``."""
+    """What every result has: the stored times and states, the evaluations, how the run
+    ended (``outcome``, and ``success`` and ``status`` read from it), the message and the
+    method's name."""
 
+    t: Any
+    y: Any
+    nfev: int
     outcome: Outcome
+    message: str
+    method: str = ""
 
     @property
     def success(self) -> bool:
@@ -57,12 +65,6 @@ class Solution(Ended):
         (generator raised or returned NaN/inf, step size underflow, ``max_steps``).
     """
 
-    t: Any
-    y: Any
-    nfev: int
-    outcome: Outcome
-    message: str
-    method: str = ""
     sol: Any = None
     t_events: list | None = None
     y_events: list | None = None
@@ -97,12 +99,6 @@ class EnsembleSolution(Ended):
         kept.
     """
 
-    t: Any
-    y: Any
-    nfev: int
-    outcome: Outcome
-    message: str
-    method: str = ""
     backend: str = "numpy"
 
     def __repr__(self):
