@@ -50,13 +50,14 @@ class Action:
 
     def point_kind(self, y) -> str:
         """Classify a point by shape; raise ``ValueError`` if the action cannot move it."""
-        n = self.group.n
+        G = self.group
         shape = np.shape(y)
-        if shape == (n, n) and "element" in self.kinds:
+        if shape == G.point_shape and "element" in self.kinds:
             return "element"
-        if shape == (n,) and "vector" in self.kinds:
+        if shape == G.vector_shape and "vector" in self.kinds:
             return "vector"
-        expected = " or ".join({"element": f"({n}, {n})", "vector": f"({n},)"}[k] for k in self.kinds)
+        shapes = {"element": G.point_shape, "vector": G.vector_shape}
+        expected = " or ".join(str(shapes[k]) for k in self.kinds)
         raise ValueError(
             f"{type(self).__name__}({self.group.name}) moves points of shape {expected}; "
             f"got y0 with shape {shape}"
@@ -73,7 +74,8 @@ class Action:
 
     def defects(self, y) -> dict:
         """Named distances of state(s) ``(..., n, n)`` from the manifold (drift of extrinsic methods)."""
-        if np.shape(y)[-2:] == (self.group.n, self.group.n):
+        k = len(self.group.point_shape)
+        if np.shape(y)[np.ndim(y) - k:] == self.group.point_shape:
             return self.group.defects(y)
         return {}
 
@@ -105,12 +107,20 @@ class LeftAction(Action):
     kinds = ("element", "vector")
 
     def act(self, g, y, kind=None):
-        if kind == "vector" or (kind is None and np.ndim(y) == 1):  # vectors: (..., n)
-            return (g @ y[..., None])[..., 0]
-        return g @ y
+        if self._is_vector(y, kind):
+            return self.group.act_on_vector(g, y)
+        return self.group.compose(g, y)
 
     def velocity(self, xi, y, kind=None):
-        return self.act(self.group.hat(xi), y, kind)
+        if self._is_vector(y, kind):
+            return self.group.vector_velocity(xi, y)
+        return self.group.left_velocity(xi, y)
+
+    def _is_vector(self, y, kind):
+        """Vectors from elements: by ``kind``, or, left out, by the number of axes."""
+        if kind is not None:
+            return kind == "vector"
+        return np.ndim(y) == len(self.group.vector_shape) != len(self.group.point_shape)
 
 
 class RightAction(Action):
@@ -124,10 +134,10 @@ class RightAction(Action):
     multiplies = "right"
 
     def act(self, g, y, kind=None):
-        return y @ g
+        return self.group.compose(y, g)
 
     def velocity(self, xi, y, kind=None):
-        return y @ self.group.hat(xi)
+        return self.group.right_velocity(y, xi)
 
 
 class ConjugationAction(Action):

@@ -96,9 +96,51 @@ class LieGroup:
         """Logarithm (principal branch), ``(..., n, n)`` -> ``(..., dim)``."""
         raise NotImplementedError
 
+    # --- how points are stored -------------------------------------------------
+    # Matrix groups store elements as (n, n) matrices and move vectors (n,) of a
+    # homogeneous space by matrix products; a group stored otherwise (unit quaternions:
+    # 4-vectors) overrides these, and every layer above (actions, methods, drivers) goes
+    # through them, never through ``@``.
+
+    @property
+    def point_shape(self) -> tuple:
+        """Shape of one element: ``(n, n)`` for a matrix group."""
+        return (self.n, self.n)
+
+    @property
+    def vector_shape(self) -> tuple:
+        """Shape of one point of the space the group moves by :meth:`act_on_vector`
+        (``(n,)``: S^2 or R^3 under SO(3), homogeneous points under SE(3))."""
+        return (self.n,)
+
+    def matrix(self, g):
+        """A faithful matrix representation of element(s) ``g``: ``g`` itself here."""
+        return g
+
+    def hat_matrix(self, v):
+        """The algebra element of ``v`` in the representation of :meth:`matrix`
+        (``d/dt matrix(exp(t v))`` at 0): ``hat(v)`` here."""
+        return self.hat(v)
+
+    def act_on_vector(self, g, v):
+        """Point(s) ``v`` ``(..., n)`` moved by element(s) ``g``: ``g v``."""
+        return (g @ v[..., None])[..., 0]
+
+    def vector_velocity(self, xi, v):
+        """``d/de exp(e xi) v`` at ``e = 0``: ``hat(xi) v``."""
+        return self.act_on_vector(self.hat(xi), v)
+
+    def left_velocity(self, xi, g):
+        """``d/de exp(e xi) g`` at ``e = 0`` (spatial rates): ``hat(xi) g``."""
+        return self.hat(xi) @ g
+
+    def right_velocity(self, g, xi):
+        """``d/de g exp(e xi)`` at ``e = 0`` (body rates): ``g hat(xi)``."""
+        return g @ self.hat(xi)
+
     # --- group operations -----------------------------------------------------
     def identity(self, batch_shape=()):
-        """Identity element, shape ``batch_shape + (n, n)``."""
+        """Identity element, shape ``batch_shape + point_shape``."""
         return np.broadcast_to(np.eye(self.n), tuple(batch_shape) + (self.n, self.n)).copy()
 
     def compose(self, a, b):
@@ -123,10 +165,10 @@ class LieGroup:
     def check(self, g, tol: float = 1e-10):
         """Raise ``ValueError`` naming the first defect of ``g`` above ``tol``."""
         g = np.asarray(g, dtype=float)
-        if g.shape[-2:] != (self.n, self.n):
-            raise ValueError(
-                f"{self.name} elements are ({self.n}, {self.n}) matrices; got shape {g.shape}"
-            )
+        k = len(self.point_shape)
+        if g.shape[g.ndim - k:] != self.point_shape:
+            raise ValueError(f"{self.name} elements have shape {self.point_shape}; got shape "
+                             f"{g.shape}")
         if not np.all(np.isfinite(g)):
             raise ValueError(f"{self.name} element contains NaN or inf")
         for label, value in self.defects(g).items():

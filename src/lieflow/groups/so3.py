@@ -86,7 +86,34 @@ def dot(a, b):
     return (a * b).sum(axis=-1)
 
 
-class _SO3(LieGroup):
+class RotationAlgebra(LieGroup):
+    """What SO(3) and its double cover S^3 share: the algebra so(3) = su(2) with the
+    cross-product basis (``[a, b] = a x b``, ``ad_w = hat_so3(w)``) and the closed-form
+    ``dexp``/``dexpinv`` below, which are functions of the algebra alone (the two groups
+    have the same exponential coordinates up to the covering map)."""
+
+    dim = 3
+
+    def ad(self, w):
+        xp = kernel_namespace(w)
+        return assemble(hat_components(components(w, xp)), xp, (3, 3))
+
+    def bracket(self, a, b):
+        return cross(a, b)
+
+    def _dexp_right(self, u, v):
+        xp = kernel_namespace(u, v)
+        u, v = components(u, xp), components(v, xp)
+        t2 = dot_components(u, u)
+        return assemble(rodrigues_components(u, v, coef.one_minus_cos(t2), coef.t_minus_sin(t2)), xp)
+
+    def _dexpinv_right(self, u, v):
+        xp = kernel_namespace(u, v)
+        u, v = components(u, xp), components(v, xp)
+        return assemble(rodrigues_components(u, v, -0.5, coef.half_cot(dot_components(u, u))), xp)
+
+
+class _SO3(RotationAlgebra):
     """The rotation group SO(3), ``dim = 3``, ``n = 3``.
 
     Algebra vectors ``w`` (shape ``(..., 3)``) are angular velocities in the
@@ -107,7 +134,6 @@ class _SO3(LieGroup):
     """
 
     name = "SO(3)"
-    dim = 3
     n = 3
     quadratic = True
 
@@ -165,22 +191,33 @@ class _SO3(LieGroup):
     def Ad_matrix(self, R):
         return asarray(R) + 0.0  # a fresh array, not a view of the caller's
 
-    def ad(self, w):
-        return self.hat(w)
+    def from_scipy(self, rotation):
+        """Rotation matrices ``(3, 3)``, or ``(N, 3, 3)`` for a ``Rotation`` holding ``N``,
+        from a ``scipy.spatial.transform.Rotation`` (active rotations, both libraries)."""
+        return scipy_rotation(rotation).as_matrix()
 
-    def bracket(self, a, b):
-        return cross(a, b)
+    def to_scipy(self, R):
+        """A ``scipy.spatial.transform.Rotation`` of rotation matrices ``R`` (``(3, 3)``
+        or ``(N, 3, 3)``), checked to lie on SO(3) to 1e-10 first (SciPy would silently
+        orthogonalise a matrix that does not)."""
+        from scipy.spatial.transform import Rotation
 
-    def _dexp_right(self, u, v):
-        xp = kernel_namespace(u, v)
-        u, v = components(u, xp), components(v, xp)
-        t2 = dot_components(u, u)
-        return assemble(rodrigues_components(u, v, coef.one_minus_cos(t2), coef.t_minus_sin(t2)), xp)
+        R = np.asarray(R, dtype=float)
+        if R.ndim not in (2, 3):
+            raise ValueError(f"to_scipy takes one (3, 3) rotation or a batch (N, 3, 3); "
+                             f"got shape {R.shape}")
+        self.check(R)
+        return Rotation.from_matrix(R)
 
-    def _dexpinv_right(self, u, v):
-        xp = kernel_namespace(u, v)
-        u, v = components(u, xp), components(v, xp)
-        return assemble(rodrigues_components(u, v, -0.5, coef.half_cot(dot_components(u, u))), xp)
+
+def scipy_rotation(rotation):
+    """``rotation`` if it is a ``scipy.spatial.transform.Rotation``, else a ``TypeError``."""
+    from scipy.spatial.transform import Rotation
+
+    if not isinstance(rotation, Rotation):
+        raise TypeError("from_scipy takes a scipy.spatial.transform.Rotation (e.g. "
+                        f"Rotation.from_euler('xyz', angles)); got {type(rotation).__name__}")
+    return rotation
 
 
 #: The rotation group SO(3) (module-level singleton).

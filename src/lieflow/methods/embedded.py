@@ -208,7 +208,7 @@ class EmbeddedCommutatorFree(Method):
         g = G.identity()
         for row in factors:
             e = system.coordinates.map(G, h * linear_combination(row, F, nonzero(row)))
-            g = e @ g if system.action.multiplies == "left" else g @ e
+            g = G.compose(e, g) if system.action.multiplies == "left" else G.compose(g, e)
         return g
 
     def step(self, system, t, y, h, f0=None):
