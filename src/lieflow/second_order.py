@@ -40,7 +40,7 @@ from ._backend import namespace
 from .actions import LeftAction, RightAction
 from .groups.base import LieGroup
 from .groups.product import DirectProduct
-from .groups.rn import Rn
+from .groups.rn import Euclidean, Rn
 from .groups.semidirect import SemidirectProduct
 from .methods import GeneratorError
 from .outcomes import Outcome
@@ -101,7 +101,8 @@ class SecondOrderSolution(Solution):
         return cls(**dict(base, **extra), g=g, w=w, formulation=formulation)
 
     def __repr__(self):
-        return super().__repr__().replace("Solution(", f"SecondOrderSolution({self.formulation}, ", 1)
+        return super().__repr__().replace("SecondOrderSolution(",
+                                          f"SecondOrderSolution({self.formulation}, ", 1)
 
 
 class TangentBundle:
@@ -133,7 +134,8 @@ class TangentBundle:
         if formulation == "semidirect":
             self.group = SemidirectProduct(G, side)
         else:
-            self._velocities = Rn(G.dim)
+            # velocities as vectors beside a group not stored as matrices (lf.S3)
+            self._velocities = Rn(G.dim) if G.matrix_points else Euclidean(G.dim)
             self.group = DirectProduct(G, self._velocities)
         # g' = g hat(w) <-> M' = M hat(xi): TG acting on itself from the right (module docstring)
         self.action = RightAction(self.group) if side == "left" else LeftAction(self.group)
@@ -256,8 +258,9 @@ def _initial_state(G, g0, w0, check, tol):
     """``(g0, w0)`` as float arrays, with errors that name them."""
     g0 = np.array(g0, dtype=float)
     w0 = np.array(w0, dtype=float)
-    if g0.shape != (G.n, G.n):
-        raise ValueError(f"g0 must be a {G.name} element of shape ({G.n}, {G.n}); got shape {g0.shape}")
+    if g0.shape != G.point_shape:
+        raise ValueError(f"g0 must be a {G.name} element of shape {G.point_shape}; got shape "
+                         f"{g0.shape}")
     if w0.shape != (G.dim,):
         if w0.size != G.dim or w0.ndim > 1:
             raise ValueError(f"w0 must be a {G.name} algebra vector of shape ({G.dim},); "
@@ -368,13 +371,12 @@ def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", r
     """
     _check_group_and_side(group, side)
     g0, w0 = _initial_state(group, g0, w0, check=True, tol=1e-10)
-    n, hat = group.n, group.hat
+    shape, k = group.point_shape, g0.size
 
     def rhs(t, z):
-        g, w = z[: n * n].reshape(n, n), z[n * n:]
-        W = hat(w)
-        g_dot = g @ W if side == "left" else W @ g
-        return np.concatenate([g_dot.ravel(), accel(t, g, w)])
+        g, w = z[:k].reshape(shape), z[k:]
+        g_dot = group.right_velocity(g, w) if side == "left" else group.left_velocity(w, g)
+        return np.concatenate([np.ravel(g_dot), accel(t, g, w)])
 
     out = solve_ivp(rhs, t_span, np.concatenate([g0.ravel(), w0]), method=method, rtol=rtol,
                     atol=atol, t_eval=t_eval)
@@ -383,5 +385,5 @@ def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", r
                                                                      Outcome.SOLVER_FAILED)
     return SecondOrderSolution(t=out.t, y=z, nfev=out.nfev, outcome=outcome,
                                message=out.message, method=f"scipy:{method}",
-                               n_steps=len(out.t) - 1, g=z[:, : n * n].reshape(-1, n, n),
-                               w=z[:, n * n:], formulation="embedded")
+                               n_steps=len(out.t) - 1, g=z[:, :k].reshape((-1,) + shape),
+                               w=z[:, k:], formulation="embedded")

@@ -78,6 +78,9 @@ class LieGroup:
     #: True when ``_dexpinv_right`` is exact (closed form or a series summed to
     #: round-off); False when integrators should truncate the series themselves.
     exact_dexpinv: bool = True
+    #: True when elements are stored as ``(n, n)`` matrices multiplied by ``@`` (False:
+    #: another storage, e.g. quaternions as 4-vectors; see "how points are stored")
+    matrix_points: bool = True
 
     # --- required -------------------------------------------------------------
     def hat(self, v):

@@ -1,10 +1,13 @@
-"""Direct products ``G_1 x G_2 x ...`` of matrix Lie groups, as block-diagonal matrices.
+"""Direct products ``G_1 x G_2 x ...`` of Lie groups: block-diagonal matrices, or, when a
+factor is not stored as matrices (``lf.S3``), the concatenation of the factors' points.
 
 Every operation acts factor by factor and calls the factors' own functions, so their
 closed forms (``exp``, ``log``, ``dexp``, ``dexpinv``, ``Ad``, ...) carry over unchanged.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -15,11 +18,12 @@ from .base import LieGroup
 class DirectProduct(LieGroup):
     """The direct product of the groups ``factors``.
 
-    Shapes: an element is ``diag(g_1, g_2, ...)``, ``(..., n, n)`` with
-    ``n = sum n_i``; an algebra vector is the concatenation ``(v_1, v_2, ...)``,
-    ``(..., dim)`` with ``dim = sum dim_i``. Use :meth:`split` / :meth:`join` to go
-    between an element and its factors, :meth:`split_vector` / :meth:`join_vector`
-    for algebra vectors.
+    Shapes: when every factor is a matrix group an element is ``diag(g_1, g_2, ...)``,
+    ``(..., n, n)`` with ``n = sum n_i``; otherwise (``matrix_points`` False) it is the
+    concatenation of the factors' points, each flattened, ``(..., sum size_i)``. An
+    algebra vector is the concatenation ``(v_1, v_2, ...)``, ``(..., dim)`` with
+    ``dim = sum dim_i``. Use :meth:`split` / :meth:`join` to go between an element and
+    its factors, :meth:`split_vector` / :meth:`join_vector` for algebra vectors.
 
     Parameters
     ----------
@@ -36,12 +40,22 @@ class DirectProduct(LieGroup):
         self.factors = tuple(factors)
         self.name = " x ".join(G.name for G in factors)
         self.dim = sum(G.dim for G in factors)
-        self.n = sum(G.n for G in factors)
-        self.quadratic = all(G.quadratic for G in factors)
+        self.matrix_points = all(G.matrix_points for G in factors)
+        self.quadratic = self.matrix_points and all(G.quadratic for G in factors)
         self.exact_dexpinv = all(G.exact_dexpinv for G in factors)
         # Python ints: slicing with them is cheaper than with NumPy integers
         self._dim_offsets = [int(k) for k in np.cumsum([0] + [G.dim for G in factors])]
-        self._n_offsets = [int(k) for k in np.cumsum([0] + [G.n for G in factors])]
+        if self.matrix_points:
+            self.n = sum(G.n for G in factors)
+            self._n_offsets = [int(k) for k in np.cumsum([0] + [G.n for G in factors])]
+        else:
+            self._n_offsets = _offsets(math.prod(G.point_shape) for G in factors)
+            hats = [np.shape(G.hat(np.zeros(G.dim))) for G in factors]
+            self._hat_shapes, self._hat_offsets = hats, _offsets(math.prod(h) for h in hats)
+
+    @property
+    def point_shape(self) -> tuple:
+        return (self.n, self.n) if self.matrix_points else (self._n_offsets[-1],)
 
     # --- between the product and its factors -------------------------------------
     def split_vector(self, v):
@@ -60,13 +74,23 @@ class DirectProduct(LieGroup):
         return xp.concatenate([xp.broadcast_to(p, shape + p.shape[-1:]) for p in parts], axis=-1)
 
     def split(self, g):
-        """``(..., n, n)`` -> list of the diagonal blocks ``(..., n_i, n_i)``."""
+        """Element(s) -> list of the factors' elements (the diagonal blocks
+        ``(..., n_i, n_i)``, or each factor's slice reshaped to its ``point_shape``)."""
         g = asarray(g)
         o = self._n_offsets
+        if not self.matrix_points:
+            return unflatten(g, o, [G.point_shape for G in self.factors])
         return [g[..., o[i]:o[i + 1], o[i]:o[i + 1]] for i in range(len(self.factors))]
 
     def join(self, blocks):
-        """Inverse of :meth:`split`: the block-diagonal matrix ``diag(g_1, g_2, ...)``."""
+        """Inverse of :meth:`split`: the block-diagonal matrix ``diag(g_1, g_2, ...)``, or
+        the concatenation of the flattened factor elements."""
+        if not self.matrix_points:
+            return flatten(blocks, [G.point_shape for G in self.factors])
+        return self._diagonal(blocks)
+
+    def _diagonal(self, blocks):
+        """The block-diagonal matrix of square ``blocks``."""
         if all(type(b) is np.ndarray and b.ndim == 2 for b in blocks):
             # one matrix (an element, or the n_i or dim_i square blocks of Ad and ad):
             # write the blocks into zeros
@@ -82,10 +106,15 @@ class DirectProduct(LieGroup):
 
     # --- required -----------------------------------------------------------------
     def hat(self, v):
-        return self.join([G.hat(p) for G, p in zip(self.factors, self.split_vector(v))])
+        hats = [G.hat(p) for G, p in zip(self.factors, self.split_vector(v))]
+        return self._diagonal(hats) if self.matrix_points else flatten(hats, self._hat_shapes)
 
     def vee(self, X):
-        return self.join_vector([G.vee(b) for G, b in zip(self.factors, self.split(X))])
+        if self.matrix_points:
+            parts = self.split(X)
+        else:
+            parts = unflatten(asarray(X), self._hat_offsets, self._hat_shapes)
+        return self.join_vector([G.vee(b) for G, b in zip(self.factors, parts)])
 
     def exp(self, v):
         return self.join([G.exp(p) for G, p in zip(self.factors, self.split_vector(v))])
@@ -93,7 +122,31 @@ class DirectProduct(LieGroup):
     def log(self, g):
         return self.join_vector([G.log(b) for G, b in zip(self.factors, self.split(g))])
 
+    # --- how points are stored ----------------------------------------------------
+    def matrix(self, g):
+        if self.matrix_points:
+            return g
+        return self._diagonal([G.matrix(x) for G, x in zip(self.factors, self.split(g))])
+
+    def hat_matrix(self, v):
+        return self._diagonal([G.hat_matrix(p) for G, p in zip(self.factors, self.split_vector(v))])
+
+    def left_velocity(self, xi, g):
+        if self.matrix_points:
+            return super().left_velocity(xi, g)
+        return self.join([G.left_velocity(p, x) for G, p, x in zip(
+            self.factors, self.split_vector(xi), self.split(g))])
+
+    def right_velocity(self, g, xi):
+        if self.matrix_points:
+            return super().right_velocity(g, xi)
+        return self.join([G.right_velocity(x, p) for G, x, p in zip(
+            self.factors, self.split(g), self.split_vector(xi))])
+
     # --- group operations ---------------------------------------------------------
+    def identity(self, batch_shape=()):
+        return self.join([G.identity(batch_shape) for G in self.factors])
+
     def compose(self, a, b):
         return self.join([G.compose(x, y) for G, x, y in zip(self.factors, self.split(a),
                                                             self.split(b))])
@@ -108,6 +161,8 @@ class DirectProduct(LieGroup):
         for i, (G, block) in enumerate(zip(self.factors, self.split(g))):
             for label, value in G.defects(block).items():
                 out[f"factor {i} ({G.name}): {label}"] = value
+        if not self.matrix_points:
+            return out
         off = g - self.join(self.split(g))
         out["||off-diagonal blocks||"] = np.linalg.norm(off, axis=(-2, -1))
         return out
@@ -135,6 +190,28 @@ class DirectProduct(LieGroup):
     def _dexpinv_right(self, u, v):
         return self.join_vector([G._dexpinv_right(x, y) for G, x, y in zip(
             self.factors, self.split_vector(u), self.split_vector(v))])
+
+
+def _offsets(sizes) -> list:
+    """Python-int offsets ``[0, s_0, s_0 + s_1, ...]``."""
+    return [int(k) for k in np.cumsum([0] + list(sizes))]
+
+
+def unflatten(x, offsets, shapes):
+    """The slices ``x[..., o_i:o_{i+1}]`` reshaped to ``shapes[i]``."""
+    batch = x.shape[:-1]
+    return [x[..., offsets[i]:offsets[i + 1]].reshape(batch + tuple(s))
+            for i, s in enumerate(shapes)]
+
+
+def flatten(parts, shapes):
+    """Inverse of :func:`unflatten`: each part's trailing ``shapes[i]`` axes flattened,
+    the parts broadcast and concatenated."""
+    xp = namespace(*parts)
+    parts = [asarray(p, xp) for p in parts]
+    batch = np.broadcast_shapes(*(p.shape[:p.ndim - len(s)] for p, s in zip(parts, shapes)))
+    return xp.concatenate([xp.broadcast_to(p, batch + tuple(s)).reshape(batch + (-1,))
+                           for p, s in zip(parts, shapes)], axis=-1)
 
 
 def block_matrix(rows):

@@ -101,3 +101,74 @@ class Rn(LieGroup):
 def _eye(n, like):
     """``n x n`` identity in the namespace of ``like``."""
     return namespace(like).eye(n)
+
+
+class Euclidean(Rn):
+    """``R^n`` under addition with its points stored as the vectors themselves, ``(..., n)``.
+
+    The same group as :class:`Rn` (whose elements are the homogeneous matrices
+    ``[[I, x], [0, 1]]``, still its faithful :meth:`matrix`); the velocity part of a
+    tangent bundle whose base group is not stored as matrices (:class:`DirectProduct`
+    with ``lf.S3``) uses it, so the state holds ``n`` numbers, not ``(n+1)^2``.
+    """
+
+    matrix_points = False
+    quadratic = False
+
+    def __init__(self, n: int):
+        super().__init__(n)
+        self.name = f"R^{self.dim} (vectors)"
+
+    @property
+    def point_shape(self) -> tuple:
+        return (self.dim,)
+
+    @property
+    def vector_shape(self) -> tuple:
+        return (self.dim,)
+
+    def hat(self, v):
+        return asarray(v) + 0.0  # the algebra element is the vector
+
+    def vee(self, x):
+        return asarray(x) + 0.0
+
+    def exp(self, v):
+        return asarray(v) + 0.0
+
+    def log(self, x):
+        return asarray(x) + 0.0
+
+    def matrix(self, x):
+        x = asarray(x)
+        return Rn.hat(self, x) + _eye(self.n, x)
+
+    def hat_matrix(self, v):
+        return Rn.hat(self, asarray(v))
+
+    def identity(self, batch_shape=()):
+        return np.zeros(tuple(batch_shape) + (self.dim,))
+
+    def compose(self, a, b):
+        return a + b
+
+    def inverse(self, a):
+        return -asarray(a)
+
+    def defects(self, x):
+        return {}
+
+    def Ad(self, x, v):
+        return asarray(v, namespace(x, v)) + 0.0 * x
+
+    def act_on_vector(self, x, v):
+        return v + x
+
+    def vector_velocity(self, xi, v):
+        return asarray(xi, namespace(xi, v)) + 0.0 * v
+
+    def left_velocity(self, xi, x):
+        return asarray(xi, namespace(xi, x)) + 0.0 * x
+
+    def right_velocity(self, x, xi):
+        return asarray(xi, namespace(xi, x)) + 0.0 * x

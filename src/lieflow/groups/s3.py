@@ -61,6 +61,7 @@ class _S3(RotationAlgebra):
     """
 
     name = "S3"
+    matrix_points = False
     point_shape = (4,)
     vector_shape = (3,)
 

@@ -1,6 +1,6 @@
-"""The tangent bundle ``TG = G x| g`` of a matrix group, seed appendix D, Tables I-II.
+"""The tangent bundle ``TG = G x| g``, seed appendix D, Tables I-II.
 
-``TG`` is represented faithfully by ``2n x 2n`` block matrices,
+For a matrix group ``G``, ``TG`` is represented faithfully by ``2n x 2n`` block matrices,
 
 * left trivialised:  ``(g, w) <-> [[g, g hat(w)], [0, g]]``, so that the matrix product
   is Table I's ``(g1, w1) * (g2, w2) = (g1 g2, Ad_{g2^-1} w1 + w2)``;
@@ -9,8 +9,11 @@
   Table I, and this product, have ``Ad_{g2^-1}``.)
 
 In both, the algebra is ``(v, u) <-> [[hat v, hat u], [0, hat v]]``: the dual numbers
-``v + eps u`` (``eps^2 = 0``) over ``g``. Every formula below is derived from this
-representation and reuses ``G``'s own functions:
+``v + eps u`` (``eps^2 = 0``) over ``g``. For a group stored otherwise (``lf.S3``:
+quaternions), an element is the concatenation ``(g, w)`` and the products above are
+computed from ``G``'s own ``compose`` and ``Ad``; the block matrices, built from ``G``'s
+faithful :meth:`~lieflow.groups.base.LieGroup.matrix`, remain its :meth:`matrix`. Every
+formula below is derived from this representation and reuses ``G``'s own functions:
 
 * ``exp(v, u) = (exp_G v, dexp_{v,side} u)``: the off-diagonal block of the block
   exponential is ``int_0^1 e^{sV} U e^{(1-s)V} ds``, which is ``g dexp_{v,left}(u)``
@@ -24,11 +27,13 @@ representation and reuses ``G``'s own functions:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .._backend import asarray, namespace
 from .base import LieGroup
-from .product import block_matrix
+from .product import block_matrix, flatten, unflatten
 
 
 class SemidirectProduct(LieGroup):
@@ -68,20 +73,38 @@ class SemidirectProduct(LieGroup):
         self.side = side
         self.name = f"{G.name} x| {G.name.lower()} ({side})"
         self.dim = 2 * G.dim
-        self.n = 2 * G.n
+        self.matrix_points = G.matrix_points
+        if self.matrix_points:
+            self.n = 2 * G.n
         # cay(v + eps u) = cay(v) + eps Dcay_v(u) stays in TG when cay maps g into G
-        self.quadratic = G.quadratic
+        self.quadratic = G.quadratic and self.matrix_points
         self.exact_dexpinv = G.exact_dexpinv
+        self._size = math.prod(G.point_shape)  # entries of g in a concatenated element
+
+    @property
+    def point_shape(self) -> tuple:
+        return (self.n, self.n) if self.matrix_points else (self._size + self.G.dim,)
 
     # --- between (g, w) and the matrix -------------------------------------------
     def pack(self, g, w):
-        """``(g, w)`` (``(..., n, n)``, ``(..., dim)``) -> element ``(..., 2n, 2n)``."""
-        W = self.G.hat(w)
+        """``(g, w)`` (``(..., *G.point_shape)``, ``(..., dim)``) -> element ``(..., 2n, 2n)``
+        (or the concatenation, ``(..., size + dim)``, for a ``G`` not stored as matrices)."""
+        if not self.matrix_points:
+            return flatten([g, w], [self.G.point_shape, (self.G.dim,)])
+        return self._block(g, self.G.hat(w))
+
+    def _block(self, g, W):
+        """``[[g, g W], [0, g]]`` (left) or ``[[g, W g], [0, g]]`` (right)."""
         corner = g @ W if self.side == "left" else W @ g
         return block_matrix([[g, corner], [None, g]])
 
     def unpack(self, M):
-        """Element ``(..., 2n, 2n)`` -> ``(g, w)``; inverse of :meth:`pack`."""
+        """Element -> ``(g, w)``; inverse of :meth:`pack`."""
+        if not self.matrix_points:
+            M = asarray(M)
+            g, w = unflatten(M, [0, self._size, self._size + self.G.dim],
+                              [self.G.point_shape, (self.G.dim,)])
+            return g, w
         g, corner = self._blocks(M)
         g_inv = self.G.inverse(g)
         W = g_inv @ corner if self.side == "left" else corner @ g_inv
@@ -104,15 +127,58 @@ class SemidirectProduct(LieGroup):
         M = asarray(M)
         return M[..., :m, :m], M[..., :m, m:]
 
+    # --- how points are stored ------------------------------------------------------
+    def matrix(self, M):
+        if self.matrix_points:
+            return M
+        g, w = self.unpack(M)
+        return self._block(self.G.matrix(g), self.G.hat_matrix(w))
+
+    def hat_matrix(self, x):
+        v, u = self.split_vector(x)
+        V = self.G.hat_matrix(v)
+        return block_matrix([[V, self.G.hat_matrix(u)], [None, V]])
+
+    def right_velocity(self, M, x):
+        """``d/de M exp(e (v, u))``; concatenated: ``(g v, u - [v, w])`` (left
+        trivialised) or ``(g v, Ad_g u)`` (right), from Table I's product."""
+        if self.matrix_points:
+            return super().right_velocity(M, x)
+        g, w = self.unpack(M)
+        v, u = self.split_vector(x)
+        du = u - self.G.bracket(v, w) if self.side == "left" else self.G.Ad(g, u)
+        return self.pack(self.G.right_velocity(g, v), du)
+
+    def left_velocity(self, x, M):
+        """``d/de exp(e (v, u)) M``; concatenated: ``(v g, Ad_{g^-1} u)`` (left
+        trivialised) or ``(v g, u + [v, w])`` (right)."""
+        if self.matrix_points:
+            return super().left_velocity(x, M)
+        g, w = self.unpack(M)
+        v, u = self.split_vector(x)
+        G = self.G
+        du = G.Ad(G.inverse(g), u) if self.side == "left" else u + G.bracket(v, w)
+        return self.pack(G.left_velocity(v, g), du)
+
     # --- required -----------------------------------------------------------------
     def hat(self, x):
         v, u = self.split_vector(x)
+        if not self.matrix_points:  # the pair of G's algebra elements, concatenated
+            return flatten([self.G.hat(v), self.G.hat(u)], [self._hat_shape] * 2)
         V = self.G.hat(v)
         return block_matrix([[V, self.G.hat(u)], [None, V]])
 
     def vee(self, X):
-        V, U = self._blocks(X)
+        if not self.matrix_points:
+            k = math.prod(self._hat_shape)
+            V, U = unflatten(asarray(X), [0, k, 2 * k], [self._hat_shape] * 2)
+        else:
+            V, U = self._blocks(X)
         return self.join_vector(self.G.vee(V), self.G.vee(U))
+
+    @property
+    def _hat_shape(self):
+        return np.shape(self.G.hat(np.zeros(self.G.dim)))
 
     def exp(self, x):
         # Table II, row 1 (module docstring)
@@ -126,6 +192,21 @@ class SemidirectProduct(LieGroup):
         return self.join_vector(v, self.G.dexpinv(v, w, self.side))
 
     # --- group operations ---------------------------------------------------------
+    def identity(self, batch_shape=()):
+        g = self.G.identity(batch_shape)
+        return self.pack(g, np.zeros(tuple(batch_shape) + (self.G.dim,)))
+
+    def compose(self, a, b):
+        """Table I: ``(g1 g2, Ad_{g2^-1} w1 + w2)`` (left), ``(g1 g2, Ad_{g1} w2 + w1)``
+        (right); the matrix product for a matrix group."""
+        if self.matrix_points:
+            return a @ b
+        (g1, w1), (g2, w2) = self.unpack(a), self.unpack(b)
+        G = self.G
+        if self.side == "left":
+            return self.pack(G.compose(g1, g2), G.Ad(G.inverse(g2), w1) + w2)
+        return self.pack(G.compose(g1, g2), G.Ad(g1, w2) + w1)
+
     def inverse(self, M):
         # Table I: (g^-1, -Ad_g w) left, (g^-1, -Ad_{g^-1} w) right
         g, w = self.unpack(M)
@@ -140,6 +221,8 @@ class SemidirectProduct(LieGroup):
         in the algebra) and ``G: <G's label>``.
         """
         M = np.asarray(M, dtype=float)
+        if not self.matrix_points:
+            return {f"G: {label}": value for label, value in self.G.defects(self.unpack(M)[0]).items()}
         m = self.G.n
         g, corner = self._blocks(M)
         g_inv = np.linalg.pinv(g)  # not G.inverse: g may be off the group (or singular) here
