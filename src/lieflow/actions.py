@@ -87,6 +87,10 @@ class Action:
         """
         raise NotImplementedError
 
+    def act_exp(self, u, y, kind=None):
+        """``act(exp(u), y)``; actions that multiply use the group's fused kernels."""
+        return self.act(self.group.exp(u), y, kind)
+
     def velocity(self, xi, y, kind=None):
         """The vector field ``y'`` in the embedding for algebra vector ``xi``."""
         raise NotImplementedError
@@ -110,6 +114,11 @@ class LeftAction(Action):
         if self._is_vector(y, kind):
             return self.group.act_on_vector(g, y)
         return self.group.compose(g, y)
+
+    def act_exp(self, u, y, kind=None):
+        if self._is_vector(y, kind):
+            return self.group.act_on_vector(self.group.exp(u), y)
+        return self.group.left_exp(u, y)
 
     def velocity(self, xi, y, kind=None):
         if self._is_vector(y, kind):
@@ -135,6 +144,9 @@ class RightAction(Action):
 
     def act(self, g, y, kind=None):
         return self.group.compose(y, g)
+
+    def act_exp(self, u, y, kind=None):
+        return self.group.right_exp(y, u)
 
     def velocity(self, xi, y, kind=None):
         return self.group.right_velocity(y, xi)

@@ -26,6 +26,11 @@ class ExpCoordinates:
     def map(self, group: LieGroup, u):
         return group.exp(u)
 
+    def move(self, action, u, y, kind=None):
+        """``y`` moved by ``exp(u)`` under ``action``, through the group's fused kernels
+        (:meth:`~lieflow.actions.Action.act_exp`)."""
+        return action.act_exp(u, y, kind)
+
     def dinv(self, group: LieGroup, u, v, side: str, order: int | None = None):
         return group.dexpinv(u, v, side, order)
 
@@ -34,6 +39,10 @@ class CayleyCoordinates:
     """The Cayley map ``(I - U/2)^{-1} (I + U/2)``; only for quadratic groups."""
 
     name = "cayley"
+
+    def move(self, action, u, y, kind=None):
+        """``y`` moved by ``cay(u)`` under ``action``."""
+        return action.act(self.map(action.group, u), y, kind)
 
     def map(self, group: LieGroup, u):
         xp = namespace(u)

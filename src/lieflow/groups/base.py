@@ -141,6 +141,14 @@ class LieGroup:
         """``d/de g exp(e xi)`` at ``e = 0`` (body rates): ``g hat(xi)``."""
         return g @ self.hat(xi)
 
+    def left_exp(self, u, g):
+        """``exp(u) g``; a group may fuse the two (one kernel, no intermediate element)."""
+        return self.compose(self.exp(u), g)
+
+    def right_exp(self, g, u):
+        """``g exp(u)``; a group may fuse the two."""
+        return self.compose(g, self.exp(u))
+
     # --- group operations -----------------------------------------------------
     def identity(self, batch_shape=()):
         """Identity element, shape ``batch_shape + point_shape``."""

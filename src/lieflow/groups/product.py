@@ -143,6 +143,16 @@ class DirectProduct(LieGroup):
         return self.join([G.right_velocity(x, p) for G, x, p in zip(
             self.factors, self.split(g), self.split_vector(xi))])
 
+    def left_exp(self, u, g):
+        """``exp(u) g`` factor by factor, through each factor's fused kernel."""
+        return self.join([G.left_exp(p, x) for G, p, x in zip(
+            self.factors, self.split_vector(u), self.split(g))])
+
+    def right_exp(self, g, u):
+        """``g exp(u)`` factor by factor, through each factor's fused kernel."""
+        return self.join([G.right_exp(x, p) for G, x, p in zip(
+            self.factors, self.split(g), self.split_vector(u))])
+
     # --- group operations ---------------------------------------------------------
     def identity(self, batch_shape=()):
         return self.join([G.identity(batch_shape) for G in self.factors])
@@ -200,13 +210,16 @@ def _offsets(sizes) -> list:
 def unflatten(x, offsets, shapes):
     """The slices ``x[..., o_i:o_{i+1}]`` reshaped to ``shapes[i]``."""
     batch = x.shape[:-1]
-    return [x[..., offsets[i]:offsets[i + 1]].reshape(batch + tuple(s))
+    return [x[..., offsets[i]:offsets[i + 1]] if len(s) == 1 else  # already the shape
+            x[..., offsets[i]:offsets[i + 1]].reshape(batch + tuple(s))
             for i, s in enumerate(shapes)]
 
 
 def flatten(parts, shapes):
     """Inverse of :func:`unflatten`: each part's trailing ``shapes[i]`` axes flattened,
     the parts broadcast and concatenated."""
+    if all(type(p) is np.ndarray and p.ndim == len(s) for p, s in zip(parts, shapes)):
+        return np.concatenate([p.ravel() for p in parts])  # one element: nothing to broadcast
     xp = namespace(*parts)
     parts = [asarray(p, xp) for p in parts]
     batch = np.broadcast_shapes(*(p.shape[:p.ndim - len(s)] for p, s in zip(parts, shapes)))

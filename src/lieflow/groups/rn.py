@@ -152,6 +152,12 @@ class Euclidean(Rn):
     def compose(self, a, b):
         return a + b
 
+    def right_exp(self, x, v):
+        return x + v
+
+    def left_exp(self, v, x):
+        return v + x
+
     def inverse(self, a):
         return -asarray(a)
 

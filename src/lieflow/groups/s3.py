@@ -42,6 +42,15 @@ def hamilton_components(p, q):
             pw * qw - px * qx - py * qy - pz * qz]
 
 
+def exp_components(w):
+    """``exp(w) = (sin(t/2) w/t, cos(t/2))``, ``t = |w|``, on components."""
+    x, y, z = w
+    quarter = 0.25 * (x * x + y * y + z * z)  # (t/2)^2
+    s = 0.5 * coef.sinc(quarter)  # sin(t/2) / t
+    c = 1.0 - quarter * coef.one_minus_cos(quarter)  # cos(t/2)
+    return [s * x, s * y, s * z, c]
+
+
 def rotate_components(q, v):
     """``R(q) v = v + w t + q_v x t`` with ``t = 2 q_v x v``, on components."""
     qv, w = q[:3], q[3]
@@ -78,11 +87,7 @@ class _S3(RotationAlgebra):
 
     def exp(self, w):
         xp = kernel_namespace(w)
-        x, y, z = components(w, xp)
-        quarter = 0.25 * (x * x + y * y + z * z)  # (t/2)^2
-        s = 0.5 * coef.sinc(quarter)  # sin(t/2) / t
-        c = 1.0 - quarter * coef.one_minus_cos(quarter)  # cos(t/2)
-        return assemble([s * x, s * y, s * z, c], xp)
+        return assemble(exp_components(components(w, xp)), xp)
 
     def log(self, q):
         xp = namespace(q)
@@ -138,6 +143,18 @@ class _S3(RotationAlgebra):
     def compose(self, p, q):
         xp = kernel_namespace(p, q)
         return assemble(hamilton_components(components(p, xp), components(q, xp)), xp)
+
+    def left_exp(self, w, q):
+        """``exp(w) q`` in one kernel (the exponential's components are not assembled)."""
+        xp = kernel_namespace(w, q)
+        return assemble(hamilton_components(exp_components(components(w, xp)),
+                                            components(q, xp)), xp)
+
+    def right_exp(self, q, w):
+        """``q exp(w)`` in one kernel."""
+        xp = kernel_namespace(q, w)
+        return assemble(hamilton_components(components(q, xp),
+                                            exp_components(components(w, xp))), xp)
 
     def inverse(self, q):
         """The conjugate ``(-q_v, w)`` (the inverse of a unit quaternion)."""

@@ -126,7 +126,7 @@ class System:
 
     def move(self, u, y):
         """The point moved by the coordinate map of ``u``: ``exp(u) y``, ``y exp(u)``, ..."""
-        return self.action.act(self.coordinates.map(self.group, u), y, self.kind)
+        return self.coordinates.move(self.action, u, y, self.kind)
 
     def velocity(self, xi, y):
         """``y'`` in the embedding for algebra vector(s) ``xi`` (extrinsic methods, error norms)."""
