@@ -594,3 +594,21 @@ def test_failures_read_the_same_on_both_backends(case):
                                [float(x) for x in re.findall(times, ref.message)], rtol=1e-11)
     assert sol.n_steps == ref.n_steps and sol.n_rejected == ref.n_rejected
     np.testing.assert_allclose(np.asarray(sol.t), ref.t, rtol=0, atol=1e-12)
+
+
+def test_adaptive_loop_compiles_once_across_buffer_refills():
+    from lieflow.problem import define
+
+    # the carry keeps its (strong) types from one call of the loop to the next, so a solve
+    # that refills its buffer many times, and a second solve at another tolerance (more
+    # steps), reuse one compiled loop
+    problem = define(ex23_jax, example23.Y0, (0.0, 10.0), method="rkmk45",
+                     action=example23.ACTION, rtol=1e-6, atol=1e-6)
+    _, advance = jax_runtime.cached(compiled.compiled_adaptive, problem.generator,
+                                    problem.method, problem.action, problem.coordinates,
+                                    problem.kind, 16, False)
+    for tol in (1e-6, 1e-9):
+        sol = solve_jax(ex23_jax, example23.Y0, (0.0, 10.0), method="rkmk45",
+                        action=example23.ACTION, rtol=tol, atol=tol, buffer=16)
+        assert sol.success and sol.n_steps > 3 * 16  # several refills
+    assert advance._cache_size() == 1

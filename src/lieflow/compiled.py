@@ -239,6 +239,7 @@ def compiled_adaptive(generator, method, action, coords, kind, buffer, keep_data
         def body(loop):
             s, slots, count = loop
             new, accept, out = attempt(system, s, t1, direction, rtol, atol, max_step, max_steps)
+            new = strong(new)  # the carry's types exactly: one compile for every call
             # the slot is overwritten until a step is accepted into it
             slots = jax.tree_util.tree_map(lambda b, v: b.at[count].set(v), slots, out)
             return new, slots, count + accept
@@ -246,6 +247,15 @@ def compiled_adaptive(generator, method, action, coords, kind, buffer, keep_data
         return lax.while_loop(cond, body, (state, slots, jnp.asarray(0)))
 
     return rt.jit(start), rt.jit(advance)
+
+
+def strong(tree):
+    """``tree``'s leaves as arrays of their own dtype, not weakly typed. The controller
+    mixes Python numbers into its selects, which JAX types weakly; a carry that came back
+    weakly typed where it went in strongly (or the reverse) would compile the loop again
+    on the next call (jit keys on weak types)."""
+    jnp = rt.load().numpy
+    return rt.load().tree_util.tree_map(lambda x: jnp.asarray(x, dtype=jnp.asarray(x).dtype), tree)
 
 
 def adaptive_steps(problem, y0, buffer) -> Steps:
@@ -256,19 +266,21 @@ def adaptive_steps(problem, y0, buffer) -> Steps:
                                problem.coordinates, problem.kind, buffer, problem.needs_dense)
     t0 = jnp.asarray(problem.t0, dtype=float)
     f0, h = start(y0, t0, problem.t1, c.rtol, c.atol, c.max_step, problem.args)
-    state = control.start(t0, y0, f0, h, problem.t1, c, jnp)
-    state = jax.tree_util.tree_map(jnp.asarray, state)
-    parts = [(t0[None], y0[None], None)]
+    state = strong(control.start(t0, y0, f0, h, problem.t1, c, jnp))
+    # the filled buffers are cut and joined on the host: eager slices and concatenations
+    # of JAX arrays would compile a kernel for every new step count
+    host = jax.tree_util.tree_map
+    parts = [(np.asarray(t0)[None], np.asarray(y0)[None], None)]
     while True:
-        state, (T, Y, D), count = advance(state, problem.t1, c.rtol, c.atol, c.max_step,
-                                          c.max_steps, problem.args)
+        state, slots, count = advance(state, problem.t1, c.rtol, c.atol, c.max_step,
+                                      c.max_steps, problem.args)
         count = int(count)
-        parts.append((T[:count], Y[:count], jax.tree_util.tree_map(lambda a: a[:count], D)))
+        parts.append(host(lambda a: np.asarray(a)[:count], slots))
         if int(state.outcome) != Outcome.RUNNING or not problem.direction * (
                 problem.t1 - float(state.t)) > 0:
             break
-    t, ys = (jnp.concatenate([p[i] for p in parts]) for i in (0, 1))
-    data = jax.tree_util.tree_map(lambda *d: jnp.concatenate(d), *[p[2] for p in parts[1:]]) \
+    t, ys = (jnp.asarray(np.concatenate([p[i] for p in parts])) for i in (0, 1))
+    data = host(lambda *d: np.concatenate(d), *[p[2] for p in parts[1:]]) \
         if problem.needs_dense else None
     failure = _adaptive_failure(problem, state)
     # f0 and (without first_step) the initial-step probe, then each attempt made
