@@ -7,9 +7,10 @@ from .so3 import SO3
 from .s3 import S3, UnitQuaternion
 from .se2 import SE2
 from .se3 import SE3
+from .se23 import SE23
 from .rn import Euclidean, Rn
 from .product import DirectProduct
 from .semidirect import SemidirectProduct
 
 __all__ = ["LieGroup", "MatrixGroup", "GL", "SL", "SO", "SO2", "SO3", "S3", "UnitQuaternion",
-           "SE2", "SE3", "Rn", "Euclidean", "DirectProduct", "SemidirectProduct"]
+           "SE2", "SE3", "SE23", "Rn", "Euclidean", "DirectProduct", "SemidirectProduct"]

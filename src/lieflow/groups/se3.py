@@ -25,7 +25,7 @@ def _pose_components(R, p):
             0.0, 0.0, 0.0, 1.0]
 
 
-def _q_components(rho, omega, y, a, b, c, d):
+def q_components(rho, omega, y, a, b, c, d):
     """``Q y``, the upper-right block of ``dexp_{x,right}`` applied to ``y``, on components.
 
     ``Q = a V + b (W V + V W) + (omega . rho) (-c W + d W^2)`` with ``V = hat(rho)``,
@@ -60,7 +60,7 @@ class _SE3(_RigidMotions):
     * ``ad_x = [[W, V], [0, W]]`` (``W = hat(omega)``, ``V = hat(rho)``),
       ``Ad_g = [[R, hat(p) R], [0, R]]``;
     * ``dexp_{x,right} = sum_k ad_x^k/(k+1)! = [[J_l, Q], [0, J_l]]`` (seed appendix G,
-      ERRATA 7; ``Q`` in :func:`_q_components`), ``dexpinv_{x,right}`` its block inverse
+      ERRATA 7; ``Q`` in :func:`q_components`), ``dexpinv_{x,right}`` its block inverse
       ``[[J_l^{-1}, -J_l^{-1} Q J_l^{-1}], [0, J_l^{-1}]]`` (ERRATA 8: minus sign).
     """
 
@@ -128,7 +128,7 @@ class _SE3(_RigidMotions):
         a, b, c, d = (coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
                       coef.se3_d(t2))
         top = rodrigues_components(omega, y_rho, a, b)
-        q = _q_components(rho, omega, y_omega, a, b, c, d)
+        q = q_components(rho, omega, y_omega, a, b, c, d)
         return assemble([top[0] + q[0], top[1] + q[1], top[2] + q[2]]
                         + rodrigues_components(omega, y_omega, a, b), xp)
 
@@ -140,7 +140,7 @@ class _SE3(_RigidMotions):
         g, a, b, c, d = (coef.half_cot(t2), coef.one_minus_cos(t2), coef.t_minus_sin(t2),
                          coef.se3_c(t2), coef.se3_d(t2))
         bottom = rodrigues_components(omega, y_omega, -0.5, g)  # J_l^{-1} y_omega
-        q = _q_components(rho, omega, bottom, a, b, c, d)
+        q = q_components(rho, omega, bottom, a, b, c, d)
         top = rodrigues_components(omega, [y_rho[0] - q[0], y_rho[1] - q[1], y_rho[2] - q[2]],
                                    -0.5, g)
         return assemble(top + bottom, xp)

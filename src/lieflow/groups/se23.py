@@ -1,0 +1,175 @@
+"""SE_2(3), the extended poses ``(R, v, p)`` of inertial navigation, in closed form.
+
+Elements are the ``5 x 5`` matrices ``[[R, v, p], [0, 1, 0], [0, 0, 1]]`` (attitude,
+velocity, position; Barrau & Bonnabel's group of the invariant EKF). Algebra vectors are
+``x = (nu, rho, omega)``, the two translation parts first as in SE(3)'s ``(rho, omega)``
+(``nu`` moves the velocity column, ``rho`` the position column), with
+``hat(x) = [[hat(omega), nu, rho], [0, 0, 0], [0, 0, 0]]``.
+
+Everything is SE(3)'s with a second translation column, so each formula reuses SO(3)'s
+and SE(3)'s kernels (Barfoot, *State Estimation for Robotics*, 2nd ed., sec. 10.1;
+Brossard, Barrau & Bonnabel, IEEE T-RO 2020):
+
+* ``exp(x) = [[exp(omega), J nu, J rho], ...]``, ``J = J_l(omega)`` (SO(3)'s
+  ``dexp_right``); ``log`` inverts it through ``J^{-1}``, regular up to and at angle pi;
+* ``ad_x = [[W, 0, N], [0, W, P], [0, 0, W]]`` (``W, N, P`` the hats of ``omega, nu,
+  rho``), ``Ad_g = [[R, 0, hat(v) R], [0, R, hat(p) R], [0, 0, R]]``;
+* ``ad_x^k`` keeps that block pattern, with SE(3)'s upper-right polynomial in each
+  translation block, so ``dexp_{x,right} = [[J, 0, Q(nu)], [0, J, Q(rho)], [0, 0, J]]``
+  with SE(3)'s ``Q`` (:func:`lieflow.groups.se3.q_components`), and ``dexpinv`` its
+  block inverse ``[[J^-1, 0, -J^-1 Q(nu) J^-1], [0, J^-1, -J^-1 Q(rho) J^-1], [0, 0, J^-1]]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .._backend import asarray, assemble, components, kernel_namespace, namespace
+from . import coefficients as coef
+from .base import LieGroup
+from .so3 import (SO3, cross, cross_components, dot_components, exp_components,
+                  hat_components, rodrigues_components)
+from .se3 import q_components
+from .matrix import orthogonality_defects
+
+_LOWER = [0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]  # the last two rows
+
+
+def _element_components(R, v, p):
+    """The entries of ``[[R, v, p], [0, 1, 0], [0, 0, 1]]`` row by row."""
+    return [R[0], R[1], R[2], v[0], p[0], R[3], R[4], R[5], v[1], p[1],
+            R[6], R[7], R[8], v[2], p[2]] + _LOWER
+
+
+def _minus(a, b):
+    return [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+
+
+def _plus(a, b):
+    return [a[0] + b[0], a[1] + b[1], a[2] + b[2]]
+
+
+class _SE23(LieGroup):
+    """Extended poses SE_2(3), ``dim = 9``, ``n = 5``; see the module docstring for the
+    element layout ``[[R, v, p], ...]`` and the algebra ordering ``(nu, rho, omega)``."""
+
+    name = "SE_2(3)"
+    dim = 9
+    n = 5
+    quadratic = True  # hat(x) has SE(3)'s block form: the Cayley map lands in the group
+
+    def _split(self, g):
+        return g[..., :3, :3], g[..., :3, 3], g[..., :3, 4]
+
+    def _element(self, R, v, p):
+        xp = namespace(R, v, p)
+        top = xp.concatenate([R, v[..., None], p[..., None]], axis=-1)
+        bottom = xp.broadcast_to(xp.asarray(np.eye(5)[3:]), top.shape[:-2] + (2, 5))
+        return xp.concatenate([top, bottom], axis=-2)
+
+    # --- required -----------------------------------------------------------------
+    def hat(self, x):
+        xp = kernel_namespace(x)
+        x = components(x, xp)
+        return assemble(_element_components(hat_components(x[6:]), x[:3], x[3:6])[:15]
+                        + [0.0] * 10, xp, (5, 5))
+
+    def vee(self, X):
+        xp = namespace(X)
+        X = asarray(X, xp)
+        return xp.concatenate([X[..., :3, 3], X[..., :3, 4], SO3.vee(X[..., :3, :3])], axis=-1)
+
+    def exp(self, x):
+        xp = kernel_namespace(x)
+        x = components(x, xp)
+        nu, rho, omega = x[:3], x[3:6], x[6:]
+        t2 = dot_components(omega, omega)
+        a, b = coef.one_minus_cos(t2), coef.t_minus_sin(t2)
+        return assemble(_element_components(exp_components(omega),
+                                            rodrigues_components(omega, nu, a, b),
+                                            rodrigues_components(omega, rho, a, b)), xp, (5, 5))
+
+    def log(self, g):
+        xp = namespace(g)
+        R, v, p = self._split(asarray(g, xp))
+        phi = SO3.log(R)
+        return xp.concatenate([SO3.dexpinv(phi, v, "right"), SO3.dexpinv(phi, p, "right"), phi],
+                              axis=-1)
+
+    # --- group operations ---------------------------------------------------------
+    def inverse(self, g):
+        """``[[R^T, -R^T v, -R^T p], ...]``."""
+        xp = namespace(g)
+        R, v, p = self._split(asarray(g, xp))
+        Rt = xp.swapaxes(R, -1, -2)
+        return self._element(Rt, -xp.matmul(Rt, v[..., None])[..., 0],
+                             -xp.matmul(Rt, p[..., None])[..., 0])
+
+    def defects(self, g):
+        g = np.asarray(g, dtype=float)
+        defects = dict(orthogonality_defects(g[..., :3, :3]))
+        defects["||last two rows - (0, I)||"] = np.linalg.norm(g[..., 3:, :] - np.eye(5)[3:],
+                                                               axis=(-2, -1))
+        return defects
+
+    # --- adjoint representations --------------------------------------------------
+    def Ad(self, g, x):
+        xp = namespace(g, x)
+        R, v, p = self._split(asarray(g, xp))
+        x = asarray(x, xp)
+
+        def rotate(u):
+            return xp.matmul(R, u[..., None])[..., 0]
+
+        R_omega = rotate(x[..., 6:])
+        return xp.concatenate([rotate(x[..., :3]) + cross(v, R_omega),
+                               rotate(x[..., 3:6]) + cross(p, R_omega), R_omega], axis=-1)
+
+    def ad(self, x):
+        xp = namespace(x)
+        x = asarray(x, xp)
+        W, N, P = SO3.hat(x[..., 6:]), SO3.hat(x[..., :3]), SO3.hat(x[..., 3:6])
+        zero = xp.zeros_like(W)
+        return xp.concatenate([xp.concatenate([W, zero, N], axis=-1),
+                               xp.concatenate([zero, W, P], axis=-1),
+                               xp.concatenate([zero, zero, W], axis=-1)], axis=-2)
+
+    def bracket(self, x, y):
+        xp = kernel_namespace(x, y)
+        x, y = components(x, xp), components(y, xp)
+        w1, w2 = x[6:], y[6:]
+        nu = _plus(cross_components(w1, y[:3]), cross_components(x[:3], w2))
+        rho = _plus(cross_components(w1, y[3:6]), cross_components(x[3:6], w2))
+        return assemble(nu + rho + cross_components(w1, w2), xp)
+
+    # --- derivative of exp --------------------------------------------------------
+    def _dexp_right(self, x, y):
+        xp = kernel_namespace(x, y)
+        x, y = components(x, xp), components(y, xp)
+        nu, rho, omega, y_omega = x[:3], x[3:6], x[6:], y[6:]
+        t2 = dot_components(omega, omega)
+        a, b, c, d = (coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
+                      coef.se3_d(t2))
+        top = _plus(rodrigues_components(omega, y[:3], a, b),
+                    q_components(nu, omega, y_omega, a, b, c, d))
+        middle = _plus(rodrigues_components(omega, y[3:6], a, b),
+                       q_components(rho, omega, y_omega, a, b, c, d))
+        return assemble(top + middle + rodrigues_components(omega, y_omega, a, b), xp)
+
+    def _dexpinv_right(self, x, y):
+        xp = kernel_namespace(x, y)
+        x, y = components(x, xp), components(y, xp)
+        nu, rho, omega = x[:3], x[3:6], x[6:]
+        t2 = dot_components(omega, omega)
+        g, a, b, c, d = (coef.half_cot(t2), coef.one_minus_cos(t2), coef.t_minus_sin(t2),
+                         coef.se3_c(t2), coef.se3_d(t2))
+        bottom = rodrigues_components(omega, y[6:], -0.5, g)  # J^{-1} y_omega
+        top = rodrigues_components(
+            omega, _minus(y[:3], q_components(nu, omega, bottom, a, b, c, d)), -0.5, g)
+        middle = rodrigues_components(
+            omega, _minus(y[3:6], q_components(rho, omega, bottom, a, b, c, d)), -0.5, g)
+        return assemble(top + middle + bottom, xp)
+
+
+#: Extended poses SE_2(3) (module-level singleton).
+SE23 = _SE23()
