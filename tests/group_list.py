@@ -6,7 +6,9 @@ Each entry carries what the generic tests cannot derive from the group itself: a
 algebra direction whose rotation angle equals its length (for the hostile angle
 pi - 1e-9 test; None where the group has no rotation part), whether ``log`` is expected
 to be right at exactly angle pi, and a perturbation that takes an element off the group
-together with the defect message it must produce.
+together with the defect message it must produce. Elements need not be matrices (S^3
+stores 4-vectors): the suites go through ``G.matrix`` and ``G.hat_matrix`` wherever they
+multiply elements as matrices.
 """
 
 from __future__ import annotations
@@ -20,6 +22,7 @@ from lieflow.groups.base import LieGroup
 from lieflow.groups.matrix import GL, SL, SO, MatrixGroup
 from lieflow.groups.product import DirectProduct
 from lieflow.groups.rn import Rn
+from lieflow.groups.s3 import S3
 from lieflow.groups.se2 import SE2
 from lieflow.groups.se3 import SE3
 from lieflow.groups.semidirect import SemidirectProduct
@@ -49,6 +52,9 @@ class GroupCase:
         angle (the singular coefficients of :mod:`lieflow.groups.coefficients`, checked
         by tests/test_closed_forms.py): where the angle's coordinates sit in an algebra
         vector. None for the series-based and the composite groups.
+    max_angle : float
+        The largest rotation angle ``log`` returns: pi on SO(n) and the groups built on
+        it, 2 pi on S^3 (its ``log`` inverts ``exp`` on the whole double cover).
     """
 
     group: LieGroup
@@ -57,6 +63,7 @@ class GroupCase:
     perturb: Callable
     defect: str
     closed_form: slice | None = None
+    max_angle: float = np.pi
 
     @property
     def id(self) -> str:
@@ -73,6 +80,14 @@ def stretch_column(factor):
     """
     def perturb(g):
         return np.concatenate([g[..., :, :1] * factor, g[..., :, 1:]], axis=-1)
+
+    return perturb
+
+
+def scale(factor):
+    """The perturbation ``g -> factor g`` (on S^3: ``| |q| - 1 | = factor - 1``)."""
+    def perturb(g):
+        return factor * g
 
     return perturb
 
@@ -102,6 +117,8 @@ GROUPS = [
     GroupCase(SL(2), None, False, stretch_column(1.1), "|det g - 1| = 0.1"),
     GroupCase(SO2, np.array([1.0]), True, _ORTHO, "||R^T R - I|| = 0.1", slice(0, 1)),
     GroupCase(SO3, _AXIS, True, _ORTHO, "||R^T R - I|| = 0.1", slice(0, 3)),
+    GroupCase(S3, _AXIS, True, scale(1.1), "| |q| - 1 | = 0.1", slice(0, 3),
+              max_angle=2.0 * np.pi),
     GroupCase(SE2, _SE2_ROT, True, _ORTHO, "||R^T R - I|| = 0.1", slice(2, 3)),
     GroupCase(SE3, _SE3_ROT, True, _ORTHO, "||R^T R - I|| = 0.1", slice(3, 6)),
     GroupCase(Rn(3), None, False, stretch_column(1.1), "||upper-left block - I|| = 0.1"),

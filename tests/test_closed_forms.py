@@ -1,10 +1,12 @@
-"""Closed-form SO(2), SO(3), SE(2), SE(3) against expm, the generic series and mpmath.
+"""Closed-form SO(2), SO(3), S^3, SE(2), SE(3) against expm, the generic series and mpmath.
 
 The generic group-axiom suite is tests/test_groups.py; this file checks what is
 specific to the closed forms: their accuracy (including hostile angles near 0, at every
 coefficient switch and near pi), their agreement with the generic series counterpart
 ``MatrixGroup(G.hat(eye(dim)))``, and batching. Every error is measured in the max
-norm, relative to the size of the quantity where that is O(1) or larger.
+norm, relative to the size of the quantity where that is O(1) or larger. Elements
+enter matrix products through ``G.matrix`` and ``G.hat_matrix`` (S^3 stores 4-vectors;
+on the matrix groups both are the identity).
 """
 
 from math import factorial
@@ -28,9 +30,14 @@ pytestmark = pytest.mark.filterwarnings("error")
 
 GROUPS = [case.group for case in CLOSED_FORM]
 IDS = [G.name for G in GROUPS]
-GENERIC = {G.name: MatrixGroup(G.hat(np.eye(G.dim)), name=f"generic {G.name}") for G in GROUPS}
+GENERIC = {G.name: MatrixGroup(G.hat_matrix(np.eye(G.dim)), name=f"generic {G.name}")
+           for G in GROUPS}
 # where the rotation coordinates sit in each algebra vector
 ROTATION = {case.group.name: case.closed_form for case in CLOSED_FORM}
+#: the largest rotation angle of each log's principal branch
+MAX_ANGLE = {case.group.name: case.max_angle for case in CLOSED_FORM}
+#: the groups whose elements are stored as matrices
+MATRIX_STORED = [G for G in GROUPS if len(G.point_shape) == 2]
 #: the planar groups: one angle coordinate
 PLANAR = [G for G in GROUPS if ROTATION[G.name].stop - ROTATION[G.name].start == 1]
 
@@ -114,29 +121,30 @@ def test_structure_maps_match_the_generic_group(G):
     generic = GENERIC[G.name]
     rng = np.random.default_rng(1)
     u, v = cases(G), algebra(G, rng, (len(cases(G)),))
-    g = generic.exp(algebra(G, rng, (len(u),)))
-    # hat and ad of these bases have entries +-u_i (exact); vee(hat(u)) is exact too
-    assert err(G.hat(u), generic.hat(u)) == 0.0
-    assert err(G.vee(generic.hat(u)), u) == 0.0
+    g = G.exp(algebra(G, rng, (len(u),)))
+    M = G.matrix(g)
+    # hat and ad of these bases have entries +-u_i (or +-u_i/2: exact); vee(hat(u)) too
+    assert err(G.hat_matrix(u), generic.hat(u)) == 0.0
+    assert err(G.vee(G.hat(u)), u) == 0.0
     assert err(G.ad(u), exact_ad(G, u)) == 0.0
     # bracket: two products per entry, a few ulp. The generic Ad goes through
     # np.linalg.inv and two matmuls: measured <= 22 ulp of |g|^2 |v|, so 32 ulp
     size = np.abs(u).max() * np.abs(v).max()
     assert err(G.bracket(u, v), generic.bracket(u, v)) <= 4 * EPS * size
-    scale = np.abs(g).max() ** 2 * np.abs(v).max()
-    assert err(G.Ad(g, v), generic.Ad(g, v)) <= 32 * EPS * scale
-    assert err(G.Ad_matrix(g), generic.Ad_matrix(g)) <= 32 * EPS * np.abs(g).max() ** 2
-    assert err(G.inverse(g), np.linalg.inv(g)) <= 32 * EPS * np.abs(g).max() ** 2
+    scale = np.abs(M).max() ** 2 * np.abs(v).max()
+    assert err(G.Ad(g, v), generic.Ad(M, v)) <= 32 * EPS * scale
+    assert err(G.Ad_matrix(g), generic.Ad_matrix(M)) <= 32 * EPS * np.abs(M).max() ** 2
+    assert err(G.matrix(G.inverse(g)), np.linalg.inv(M)) <= 32 * EPS * np.abs(M).max() ** 2
 
 
 # ---- exp and log -----------------------------------------------------------------------
 @pytest.mark.parametrize("G", GROUPS, ids=IDS)
 def test_exp_matches_expm(G):
     u = cases(G)
-    expected = np.stack([scipy.linalg.expm(X) for X in G.hat(u)])
+    expected = np.stack([scipy.linalg.expm(X) for X in G.hat_matrix(u)])
     # limited by expm: it is 2.6e-15 off even on SO(2) at angle 3, where exp here
     # matches mpmath to the last bit
-    assert err(G.exp(u), expected) <= 4e-15
+    assert err(G.matrix(G.exp(u)), expected) <= 4e-15
 
 
 @pytest.mark.parametrize("G", GROUPS, ids=IDS)
@@ -144,9 +152,9 @@ def test_exp_matches_mpmath_at_hostile_angles(G):
     rng = np.random.default_rng(2)
     for angle in HOSTILE:
         u = algebra(G, rng, angle=angle)
-        expected = to_numpy(mp.expm(mp_matrix(G.hat(u))))
+        expected = to_numpy(mp.expm(mp_matrix(G.hat_matrix(u))))
         # Rodrigues from coefficients accurate to 6e-16 relative: measured <= 0.8 ulp
-        assert err(G.exp(u), expected) <= 4 * EPS * (1 + np.abs(u).max()), angle
+        assert err(G.matrix(G.exp(u)), expected) <= 4 * EPS * (1 + np.abs(u).max()), angle
 
 
 @pytest.mark.parametrize("G", GROUPS, ids=IDS)
@@ -166,7 +174,10 @@ def test_exp_inverts_log(G):
     # measured <= 2 ulp of 1 + |g|
     assert err(G.exp(x), g) <= 8 * EPS * (1 + np.abs(g).max())
     rot = x[..., ROTATION[G.name]]
-    assert np.all(np.linalg.norm(rot, axis=-1) <= np.pi + 1e-15)  # principal branch
+    # the principal branch, and all of it: 200 wrapped angles come within 10% of its end
+    angles = np.linalg.norm(rot, axis=-1)
+    assert np.all(angles <= MAX_ANGLE[G.name] + 1e-15)
+    assert np.max(angles) > 0.9 * MAX_ANGLE[G.name]
 
 
 def mp_rotation(axis, angle):
@@ -304,19 +315,19 @@ def test_dexp_is_the_derivative_of_expm(G):
     u = cases(G, n_random=10)
     v = algebra(G, np.random.default_rng(9), (len(u),))
     for ui, vi in zip(u, v):
-        U, V = G.hat(ui), G.hat(vi)
+        U, V = G.hat_matrix(ui), G.hat_matrix(vi)
         g_inv = np.linalg.inv(scipy.linalg.expm(U))
         # central differences, h = 1e-5: truncation h^2 |d^3 exp| and round-off eps/h,
         # both ~1e-10 here
         h = 1e-5
         central = (scipy.linalg.expm(U + h * V) - scipy.linalg.expm(U - h * V)) / (2 * h)
-        assert err(g_inv @ central, G.hat(G.dexp(ui, vi, "left"))) <= 1e-8
-        assert err(central @ g_inv, G.hat(G.dexp(ui, vi, "right"))) <= 1e-8
+        assert err(g_inv @ central, G.hat_matrix(G.dexp(ui, vi, "left"))) <= 1e-8
+        assert err(central @ g_inv, G.hat_matrix(G.dexp(ui, vi, "right"))) <= 1e-8
         # complex step (expm is analytic): no cancellation, so this is limited by expm's
         # own error (2.8e-15 on exp itself): measured <= 8e-15
         derivative = scipy.linalg.expm(U + 1e-30j * V).imag / 1e-30
-        assert err(g_inv @ derivative, G.hat(G.dexp(ui, vi, "left"))) <= 2e-14
-        assert err(derivative @ g_inv, G.hat(G.dexp(ui, vi, "right"))) <= 2e-14
+        assert err(g_inv @ derivative, G.hat_matrix(G.dexp(ui, vi, "left"))) <= 2e-14
+        assert err(derivative @ g_inv, G.hat_matrix(G.dexp(ui, vi, "right"))) <= 2e-14
 
 
 # ---- batching ----------------------------------------------------------------------------
@@ -362,7 +373,8 @@ def test_leading_axes_broadcast(G):
 
 
 # ---- membership ----------------------------------------------------------------------------
-@pytest.mark.parametrize("G", GROUPS, ids=IDS)
+# the block structure of matrix-stored elements (S^3's defect: tests/test_groups.py::test_check)
+@pytest.mark.parametrize("G", MATRIX_STORED, ids=[G.name for G in MATRIX_STORED])
 def test_check_accepts_exp_and_names_the_defect(G):
     rng = np.random.default_rng(12)
     g = G.exp(algebra(G, rng, (3,)))

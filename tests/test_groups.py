@@ -6,8 +6,15 @@ stay below 0.9 pi and ``ad_u`` keeps its spectral radius below pi (``log`` and
 ``dexpinv`` are singular at 2 pi, and the reference series, 80 terms at most, reaches
 round-off only up to about pi), plus hostile vectors: 0, 1e-12, 1e-8 and a rotation
 by pi - 1e-9 (and exactly pi for ``exp(log g)``). References are independent of the
-code under test: ``scipy.linalg.expm`` of ``hat``, finite differences of it, matrix
-commutators, and the generic Bernoulli-series ``MatrixGroup`` on ``G``'s own basis.
+code under test: ``scipy.linalg.expm`` of ``hat_matrix``, finite differences of it,
+matrix commutators, and the generic Bernoulli-series ``MatrixGroup`` on ``G``'s own basis.
+
+Elements need not be stored as matrices (S^3: 4-vectors), so wherever a test multiplies
+elements or algebra elements as matrices it goes through the group's faithful
+representation, ``G.matrix(g)`` and ``G.hat_matrix(v)`` (``expm(G.hat_matrix(v)) ==
+G.matrix(G.exp(v))``), and reads algebra coordinates back with the reference's
+least-squares ``vee`` in that basis. On a matrix group both maps are the identity, and
+that ``vee`` is ``G.vee`` on algebra elements, so the tests mean there what they always did.
 
 Errors are measured relative to ``max(1, |expected|)`` of each sample (see
 :func:`assert_close`), so one tolerance serves O(1) and O(e^5) matrices alike.
@@ -43,8 +50,19 @@ ROUND_OFF = 1e-12
 # --- references and samples -------------------------------------------------------------
 @functools.lru_cache(maxsize=None)
 def reference(G):
-    """The generic series group on ``G``'s basis: an implementation independent of G's."""
-    return MatrixGroup(G.hat(np.eye(G.dim)), name=f"series {G.name}")
+    """The generic series group on ``G``'s basis (in the representation ``G.hat_matrix``):
+    an implementation independent of G's."""
+    return MatrixGroup(G.hat_matrix(np.eye(G.dim)), name=f"series {G.name}")
+
+
+def vee(G, X):
+    """Algebra coordinates of matrices ``X`` in the basis ``G.hat_matrix(e_i)`` (least squares)."""
+    return reference(G).vee(X)
+
+
+def matrix_size(G) -> int:
+    """Size of the matrices of ``G.matrix``."""
+    return reference(G).n
 
 
 def expm(X):
@@ -60,7 +78,7 @@ def _rng(case, *salt):
 def _shrink(G, u):
     """Factor <= 1 per row of ``u`` keeping angles < 0.9 pi and rho(ad_u) < pi."""
     tiny = 1e-300  # a zero sample needs no shrinking; avoid 0/0 without overflow
-    angle = np.abs(np.linalg.eigvals(G.hat(u)).imag).max(axis=-1)
+    angle = np.abs(np.linalg.eigvals(G.hat_matrix(u)).imag).max(axis=-1)
     rho = np.abs(np.linalg.eigvals(reference(G).ad(u))).max(axis=-1)
     return np.minimum(1.0, np.minimum(0.9 * np.pi / np.maximum(angle, tiny),
                                       np.pi / np.maximum(rho, tiny)))
@@ -112,8 +130,12 @@ def test_group_axioms(case, regime):
     assert_close(G.compose(eye, a), a, ROUND_OFF)
     assert_close(G.compose(a, eye), a, ROUND_OFF)
     assert_close(G.compose(a, G.inverse(a)), eye, ROUND_OFF)
+    # the representation: a homomorphism, identity to I (exact data movement)
+    M = G.matrix
+    assert_close(M(G.compose(a, b)), M(a) @ M(b), ROUND_OFF)
+    assert_close(M(eye), np.broadcast_to(np.eye(matrix_size(G)), M(a).shape), 0.0)
     # inverse against LAPACK: both are backward stable and cond(g) <= e^5 here
-    assert_close(G.inverse(a), np.linalg.inv(a), 1e-10)
+    assert_close(M(G.inverse(a)), np.linalg.inv(M(a)), 1e-10)
 
 
 @CASES
@@ -122,9 +144,11 @@ def test_hat_vee(case, regime):
     G = case.group
     u = algebra(case, regime)
     v = directions(case, len(u))
-    assert G.hat(u).shape == u.shape[:-1] + (G.n, G.n)
+    assert G.hat(u).shape == u.shape[:-1] + G.point_shape
+    assert G.hat_matrix(u).shape == u.shape[:-1] + (matrix_size(G),) * 2
     assert_close(G.vee(G.hat(u)), u, 1e-15)  # pure data movement / exact basis
-    assert_close(G.hat(u + 2.0 * v), G.hat(u) + 2.0 * G.hat(v), 1e-15)
+    for hat in (G.hat, G.hat_matrix):
+        assert_close(hat(u + 2.0 * v), hat(u) + 2.0 * hat(v), 1e-15)
 
 
 @CASES
@@ -133,7 +157,7 @@ def test_exp_matches_expm(case, regime):
     G = case.group
     u = algebra(case, regime)
     # expm (Pade, scaling and squaring) is accurate to ~1e-15 relative; so is a closed form
-    assert_close(G.exp(u), expm(G.hat(u)), ROUND_OFF)
+    assert_close(G.matrix(G.exp(u)), expm(G.hat_matrix(u)), ROUND_OFF)
 
 
 @CASES
@@ -154,6 +178,11 @@ def test_exp_inverts_log(case, regime):
     if regime == "hostile" and case.exact_pi:
         # at exactly pi either of the two logs is accepted (DESIGN.md): test exp(log g) only
         g = np.concatenate([g, G.exp(np.pi * case.rotation[None])])
+    if regime == "hostile" and case.max_angle > np.pi:
+        # a log beyond pi (S^3): next to its end, where log(exp(u)) cannot be accurate (the
+        # axis is ill conditioned at the cut locus) but exp(log(g)) still is
+        ends = [case.max_angle - 1e-6, case.max_angle - 1e-9, case.max_angle]
+        g = np.concatenate([g, G.exp(np.array(ends)[:, None] * case.rotation)])
     assert_close(G.exp(G.log(g)), g, 1e-10)  # as above
 
 
@@ -164,7 +193,8 @@ def test_Ad(case, regime):
     G = case.group
     u = algebra(case, regime)
     g, v = G.exp(u), directions(case, len(u))
-    expected = G.vee(g @ G.hat(v) @ np.linalg.inv(g))
+    M = G.matrix(g)
+    expected = vee(G, M @ G.hat_matrix(v) @ np.linalg.inv(M))
     assert_close(G.Ad(g, v), expected, 1e-10)  # conditioned like inv(g), cond <= e^5
     assert_close(np.einsum("...ij,...j->...i", G.Ad_matrix(g), v), expected, 1e-10)
 
@@ -175,8 +205,8 @@ def test_bracket(case, regime):
     G = case.group
     u = algebra(case, regime)
     v, w = directions(case, len(u)), directions(case, len(u), salt=1)
-    U, V = G.hat(u), G.hat(v)
-    commutator = G.vee(U @ V - V @ U)
+    U, V = G.hat_matrix(u), G.hat_matrix(v)
+    commutator = vee(G, U @ V - V @ U)
     assert_close(G.bracket(u, v), commutator, ROUND_OFF)
     assert_close(np.einsum("...ij,...j->...i", G.ad(u), v), commutator, ROUND_OFF)
     assert_close(G.bracket(v, u), -G.bracket(u, v), ROUND_OFF)
@@ -200,12 +230,12 @@ def test_Ad_is_a_homomorphism(case, regime):
 
 # --- dexp and dexpinv ------------------------------------------------------------------
 def expm_derivative(G, u, v, h=1e-3):
-    """``d/dt expm(hat(u + t v))`` at ``t = 0`` by the 5-point central difference.
+    """``d/dt expm(hat_matrix(u + t v))`` at ``t = 0`` by the 5-point central difference.
 
     Error ``h^4 |f^(5)| / 30 + ~eps |f| / h``: ~1e-12 and ~1e-13 relative for ``h = 1e-3``.
     """
     def f(t):
-        return expm(G.hat(u + t * v))
+        return expm(G.hat_matrix(u + t * v))
 
     return (f(-2 * h) - 8 * f(-h) + 8 * f(h) - f(2 * h)) / (12 * h)
 
@@ -219,10 +249,10 @@ def test_dexp_matches_finite_differences(case, regime, side):
     G = case.group
     u = algebra(case, regime)
     v = directions(case, len(u))
-    E, D = expm(G.hat(u)), expm_derivative(G, u, v)
+    E, D = expm(G.hat_matrix(u)), expm_derivative(G, u, v)
     trivialised = np.linalg.solve(E, D) if side == "left" else D @ np.linalg.inv(E)
     # FD error ~1e-12 relative to |exp|, times cond(exp(u)) <= e^5 after trivialising
-    assert_close(G.dexp(u, v, side), G.vee(trivialised), 1e-9)
+    assert_close(G.dexp(u, v, side), vee(G, trivialised), 1e-9)
 
 
 @CASES
@@ -255,7 +285,7 @@ def test_matches_series_reference(case, regime):
     # logm loses ~eps / (pi - angle) next to pi: leave the pi - 1e-9 sample to
     # test_log_inverts_exp, which compares with u itself
     g = G.exp(u[:3] if regime == "hostile" else u)
-    assert_close(G.log(g), R.log(g), 1e-10)  # as test_log_inverts_exp
+    assert_close(G.log(g), R.log(G.matrix(g)), 1e-10)  # as test_log_inverts_exp
 
 
 @CASES
@@ -309,6 +339,8 @@ def test_batching(case):
     v0 = v[0, 0]
     calls = {
         "hat": (G.hat, u), "vee": (G.vee, G.hat(u)), "exp": (G.exp, u), "log": (G.log, g),
+        "matrix": (G.matrix, g), "hat_matrix": (G.hat_matrix, u),
+        "left_velocity": (G.left_velocity, u, g), "right_velocity": (G.right_velocity, g, v),
         "compose": (G.compose, g, h), "inverse": (G.inverse, g), "Ad": (G.Ad, g, v),
         "Ad_matrix": (G.Ad_matrix, g), "ad": (G.ad, u), "bracket": (G.bracket, u, v),
         "dexp left": (lambda a, b: G.dexp(a, b, "left"), u, v),
@@ -338,10 +370,11 @@ def test_check(case):
     with pytest.raises(ValueError, match=re.escape(case.defect)):
         G.check(bad)
     assert not G.is_member(bad)
-    with pytest.raises(ValueError, match="shape"):
-        G.check(np.eye(G.n + 1))
+    wrong = np.pad(G.identity(), [(0, 1)] * len(G.point_shape))  # one more row and column
+    with pytest.raises(ValueError, match=re.escape(f"got shape {wrong.shape}")):
+        G.check(wrong)
     with pytest.raises(ValueError, match="NaN"):
-        G.check(np.full((G.n, G.n), np.nan))
+        G.check(np.full(G.point_shape, np.nan))
 
 
 # --- construction-specific checks --------------------------------------------------------

@@ -98,18 +98,21 @@ def scalars(G, w, weights):
 def setup_scalars(case):
     G = case.group
     w = np.linspace(0.7, -0.5, G.dim)
-    weights = np.linspace(-1.0, 1.0, G.n ** 2).reshape(G.n, G.n)
+    weights = np.linspace(-1.0, 1.0, int(np.prod(G.point_shape))).reshape(G.point_shape)
     return G, w, weights, scalars(G, w, weights)
 
 
 @cases(GROUPS)
 def test_gradients_at_zero_are_the_linear_terms(case):
-    """At v = 0: d exp = hat, and d dexpinv(., w) = its order-1 term c_1 ad_(.) w, exactly."""
+    """At v = 0: d exp = hat (the tangent at the identity in the stored coordinates, for
+    matrices and quaternions alike), and d dexpinv(., w) = its order-1 term c_1 ad_(.) w,
+    exactly."""
     G, w, weights, f = setup_scalars(case)
     jacobian = np.asarray(jax.jit(jax.jacrev(lambda v: f(v, jnp)))(jnp.zeros(G.dim)))
     basis = np.eye(G.dim)
+    point_axes = tuple(range(-len(G.point_shape), 0))
     expected = np.stack([
-        np.sum(weights * G.hat(basis), axis=(-2, -1)),
+        np.sum(weights * G.hat(basis), axis=point_axes),
         *[(G.dexpinv(basis, w, side, order=1) - w) @ w[::-1] for side in ("left", "right")]])
     # the series branch at 0: derivatives of polynomials, a few roundings of O(1) terms
     np.testing.assert_allclose(jacobian, expected, rtol=0, atol=1e-14)
