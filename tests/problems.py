@@ -2,7 +2,9 @@
 
 A constant or merely time-dependent generator makes many Lie methods exact or hides
 stage-ordering bugs (REFERENCES 2.2), so every field here depends on both ``t`` and
-the state. References: SciPy DOP853 at rtol = atol = 1e-13 on the embedded system.
+the state. References: SciPy DOP853 at rtol = atol = 1e-13 on the embedded system
+(on S^3 the 4-dim quaternion ODE ``q' = velocity(xi(t, q), q)``, which keeps ``|q| = 1``
+to that tolerance).
 """
 
 from __future__ import annotations
@@ -49,6 +51,12 @@ def _so3_left(t, R):
     return xp.stack([xp.sin(t) + R[2, 1], 0.7 * xp.cos(2 * t) * R[0, 2] + 0.3, 1.0 + R[1, 0] ** 2])
 
 
+def _s3_field(t, q):
+    # so3_left's field read through the covering map: the same angular velocity at the
+    # same rotation, so S^3 and SO(3) solutions agree through S3.to_matrix
+    return _so3_left(t, lf.S3.to_matrix(q))
+
+
 def _se3_right(t, g):
     xp = namespace(g)
     R, p = g[:3, :3], g[:3, 3]
@@ -73,9 +81,12 @@ def _toda_like(t, L):
     return (1.0 + 0.5 * xp.sin(t)) * lf.SO3.vee(B)
 
 
+_ROTATION0 = np.array([0.3, -0.5, 0.9])
+
 PROBLEMS = {
-    "so3_left": Problem("so3_left", _so3_left, lf.SO3.exp(np.array([0.3, -0.5, 0.9])),
-                        lf.LeftAction(lf.SO3), 1.0),
+    "so3_left": Problem("so3_left", _so3_left, lf.SO3.exp(_ROTATION0), lf.LeftAction(lf.SO3), 1.0),
+    "s3_left": Problem("s3_left", _s3_field, lf.S3.exp(_ROTATION0), lf.LeftAction(lf.S3), 1.0),
+    "s3_right": Problem("s3_right", _s3_field, lf.S3.exp(_ROTATION0), lf.RightAction(lf.S3), 1.0),
     "se3_right": Problem("se3_right", _se3_right,
                          lf.SE3.exp(np.array([0.2, -0.1, 0.4, 0.5, 0.3, -0.2])),
                          lf.RightAction(lf.SE3), 1.0),
@@ -84,4 +95,11 @@ PROBLEMS = {
     "isospectral": Problem("isospectral", _toda_like,
                            np.array([[-1.0, 1.0, 0.0], [1.0, 0.5, 1.0], [0.0, 1.0, 0.5]]),
                            lf.ConjugationAction(lf.SO3), 1.0),
+}
+
+#: The SO(3) problem each S^3 problem covers: the same field, initial rotation and action
+#: side (``so3_right`` is used only for that comparison, tests/test_s3.py).
+SO3_TWINS = {
+    "s3_left": PROBLEMS["so3_left"],
+    "s3_right": Problem("so3_right", _so3_left, lf.SO3.exp(_ROTATION0), lf.RightAction(lf.SO3), 1.0),
 }
