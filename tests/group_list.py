@@ -25,6 +25,7 @@ from lieflow.groups.rn import Rn
 from lieflow.groups.s3 import S3
 from lieflow.groups.se2 import SE2
 from lieflow.groups.se3 import SE3
+from lieflow.groups.se23 import SE23
 from lieflow.groups.semidirect import SemidirectProduct
 from lieflow.groups.so2 import SO2
 from lieflow.groups.so3 import SO3
@@ -121,6 +122,8 @@ GROUPS = [
               max_angle=2.0 * np.pi),
     GroupCase(SE2, _SE2_ROT, True, _ORTHO, "||R^T R - I|| = 0.1", slice(2, 3)),
     GroupCase(SE3, _SE3_ROT, True, _ORTHO, "||R^T R - I|| = 0.1", slice(3, 6)),
+    GroupCase(SE23, np.concatenate([[0.3, -0.2, 0.5, -0.4, 0.1, 0.6], _AXIS]), True, _ORTHO,
+              "||R^T R - I|| = 0.1", slice(6, 9)),
     GroupCase(Rn(3), None, False, stretch_column(1.1), "||upper-left block - I|| = 0.1"),
     GroupCase(DirectProduct(SO3, Rn(3)), np.concatenate([_AXIS, [0.2, 0.1, -0.3]]), True,
               _ORTHO, f"factor 0 ({SO3.name}): ||R^T R - I|| = 0.1"),

@@ -380,12 +380,13 @@ def test_check_accepts_exp_and_names_the_defect(G):
     g = G.exp(algebra(G, rng, (3,)))
     G.check(g)
     scaled = g.copy()
-    k = G.n - has_translation(G)  # size of the rotation block
+    rot = ROTATION[G.name]
+    k = 2 if rot.stop - rot.start == 1 else 3  # size of the rotation block: SO(2) or SO(3)
     scaled[..., :k, :k] *= 1.001
     with pytest.raises(ValueError, match=r"R\^T R - I"):
         G.check(scaled)
     if has_translation(G):
         bad = g.copy()
         bad[..., -1, 0] = 0.1
-        with pytest.raises(ValueError, match="bottom row"):
+        with pytest.raises(ValueError, match="row"):  # the homogeneous rows named
             G.check(bad)
