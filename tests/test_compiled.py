@@ -124,7 +124,8 @@ def test_dense_output_t_eval_and_events_agree_with_numpy(method, fixed):
     # the compiled steps go through the NumPy driver's recorder: the same interpolants,
     # samples and event times as the NumPy path, to the steps' round-off
     gen_np, gen_jax, y0, action, t1 = CASES["example23"]
-    kw = dict(method=method, action=action, rtol=1e-8, atol=1e-8, h=t1 / 17 if fixed else None)
+    kw = dict(method=method, action=action)
+    kw.update(h=t1 / 17) if fixed else kw.update(rtol=1e-8, atol=1e-8)  # h excludes rtol/atol
     t_eval = np.linspace(0.0, t1, 7)
     crossing = _event(lambda t, y: y[0, 0] - 0.6)  # y00 crosses 0.6 both ways in [0, 2]
     ref = lf.solve(gen_np, y0, (0.0, t1), t_eval=t_eval, dense_output=True, events=crossing, **kw)

@@ -74,8 +74,9 @@ def test_numpy_ensemble_equals_a_loop(method):
 
 def test_numpy_ensemble_of_vectors_and_parameters():
     m0 = np.array([[np.cos(1.1), 0.0, np.sin(1.1)], [0.0, 0.6, 0.8], [1.0, 0.0, 0.0]])
+    # three vectors of S^2, not one rotation: said so, since the shape is a rotation's
     ens = solve_ensemble(sphere_batched, m0, (0.0, 2.0), n_steps=40, method="rkmk4_opt",
-                         action=lf.LeftAction(lf.SO3))
+                         action=lf.LeftAction(lf.SO3), points="vectors")
     t, ref = loop(PROBLEMS["sphere"].generator, m0, (0.0, 2.0), 0.05, "rkmk4_opt",
                   lf.LeftAction(lf.SO3))
     np.testing.assert_allclose(ens.y, ref, atol=1e-13)
@@ -127,7 +128,7 @@ def test_import_lieflow_does_not_import_jax():
             "from lieflow.ensemble import solve_ensemble\n"
             "from lieflow import compiled, jax_runtime\n"
             "R = lf.SO3.exp(np.zeros((2, 3)))\n"
-            "e = solve_ensemble(lambda t, y: np.ones((2, 3)), R, (0, 1), h=0.5, action=lf.SO3)\n"
+            "e = solve_ensemble(lambda t, y: np.ones((2, 3)), R, (0, 1), h=0.5, action=lf.LeftAction(lf.SO3))\n"
             "assert e.success\n"
             "assert not any(m == 'jax' or m.startswith('jax.') for m in sys.modules), 'jax imported'\n")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
@@ -234,7 +235,7 @@ def test_jax_ensemble_split_over_two_cpu_devices():
         "    return p['gain'] * ex23_batched(t, y) + p['offset']\n"
         "R0s = lf.SO3.exp(np.random.default_rng(0).normal(size=(5, 3)))\n"
         "p = {'gain': np.linspace(0.5, 1.5, 5), 'offset': np.array([0.1, 0.0, -0.2])}\n"
-        "kw = dict(n_steps=10, action=lf.SO3, args=p, args_axis={'gain': 0, 'offset': None})\n"
+        "kw = dict(n_steps=10, action=lf.LeftAction(lf.SO3), args=p, args_axis={'gain': 0, 'offset': None})\n"
         "ens = solve_ensemble(gen, R0s, (0, 1), backend='jax', **kw)\n"
         "one = solve_ensemble(gen, R0s, (0, 1), backend='jax', devices=jax.devices()[:1], **kw)\n"
         "ref = solve_ensemble(lambda t, y, q: q['gain'][:, None] * ex23_batched(t, y) + q['offset'],"

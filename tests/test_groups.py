@@ -377,6 +377,22 @@ def test_check(case):
         G.check(np.full(G.point_shape, np.nan))
 
 
+@CASES
+def test_project(case):
+    # members are fixed points (to round-off: the polar factor of an exact rotation is
+    # itself to a few ulps); a point off the group by the case's known defect comes back
+    # onto it, close to where it was (the defect is 0.1: the projection moves it by less)
+    G = case.group
+    g = G.exp(algebra(case, "generic"))
+    assert_close(G.project(g), g, 1e-14)
+    if type(G) is MatrixGroup and G.name.startswith("GL"):
+        return  # GL asks only for invertibility: nothing to project (it returns g)
+    bad = case.perturb(g)
+    fixed = G.project(bad)
+    G.check(fixed)
+    assert np.abs(fixed - bad).max() < 0.2
+
+
 # --- construction-specific checks --------------------------------------------------------
 @pytest.mark.parametrize("G", [SO(3), GL(2)], ids=["SO(3)", "GL(2)"])
 @SIDES

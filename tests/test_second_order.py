@@ -340,7 +340,13 @@ def test_raising_accel_stops_with_time():
 
 
 def test_accel_of_the_wrong_shape():
-    sol = solve_second_order(lambda t, g, w: np.zeros(6), np.eye(3), np.zeros(3), (0, 1), h=0.1, group=SO3)
+    # its first call: a mistake in accel, raised with how lieflow calls it
+    with pytest.raises(ValueError, match=r"accel returned shape \(6,\).*accel\(t, g, w\)"):
+        solve_second_order(lambda t, g, w: np.zeros(6), np.eye(3), np.zeros(3), (0, 1), h=0.1,
+                           group=SO3)
+    # later: the solve ends with success=False and the steps before
+    sol = solve_second_order(lambda t, g, w: np.zeros(6 if t > 0.5 else 3), np.eye(3),
+                             np.zeros(3), (0, 1), h=0.1, group=SO3)
     assert not sol.success and "accel returned shape (6,)" in sol.message and "(3,)" in sol.message
 
 

@@ -82,8 +82,14 @@ def test_y0_wrong_shape(y0):
 
 
 def test_generator_wrong_shape():
-    sol = lf.solve(lambda t, y: np.zeros(4), np.eye(3), (0, 1), h=0.1, action=ACTION)
+    # at the first call a mistake in the generator: it raises (tests/test_newcomer.py);
+    # a shape that goes wrong later ends the solve with success=False
+    with pytest.raises(ValueError, match=r"shape \(4,\).*needs algebra vectors of shape \(3,\)"):
+        lf.solve(lambda t, y: np.zeros(4), np.eye(3), (0, 1), h=0.1, action=ACTION)
+    sol = lf.solve(lambda t, y: np.zeros(4 if t > 0.5 else 3), np.eye(3), (0, 1), h=0.1,
+                   action=ACTION)
     assert not sol.success and "shape (4,)" in sol.message and "(3,)" in sol.message
+    assert sol.outcome is lf.Outcome.GENERATOR_SHAPE and "t = 0.55" in sol.message
 
 
 @pytest.mark.parametrize("h", [0.0, -0.1, np.nan, np.inf, "x"])

@@ -10,6 +10,7 @@ from .groups import *  # noqa: F403  every group of groups.__all__ is lf.<name>:
 from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, ExtrinsicRK, Method,
                       RKMK4Optimised, get_method, methods)
 from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
+from ._backend import namespace as array_namespace
 from .outcomes import Outcome
 from .result import EnsembleSolution, Solution
 from .solve import solve
@@ -24,4 +25,5 @@ __all__ = [
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
     "integrate", "solve_ensemble", "EnsembleSolution", "Outcome",
+    "array_namespace",
 ]

@@ -11,7 +11,11 @@ import numpy as np
 
 
 def namespace(*arrays):
-    """Return ``jax.numpy`` if any argument is a JAX array, else ``numpy``."""
+    """Return ``jax.numpy`` if any argument is a JAX array, else ``numpy``.
+
+    Public as :func:`lieflow.array_namespace`: a generator written as
+    ``xp = lf.array_namespace(y)`` then ``xp.sin``, ``xp.stack`` runs on both backends.
+    """
     for a in arrays:
         t = type(a)
         if t is np.ndarray or t is float:  # the common case, decided without a string test

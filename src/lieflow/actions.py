@@ -63,7 +63,7 @@ class Action:
             f"got y0 with shape {shape}"
         )
 
-    def check_point(self, y, tol: float = 1e-10):
+    def check_point(self, y, tol: float | None = None):
         """Validate ``y`` (shape, finiteness, group membership for elements)."""
         kind = self.point_kind(y)
         if not np.all(np.isfinite(y)):
@@ -162,7 +162,7 @@ class ConjugationAction(Action):
 
     dexpinv_side = "right"
 
-    def check_point(self, y, tol: float = 1e-10):
+    def check_point(self, y, tol: float | None = None):
         kind = self.point_kind(y)
         if not np.all(np.isfinite(y)):
             raise ValueError("y0 contains NaN or inf")
@@ -180,11 +180,18 @@ class ConjugationAction(Action):
 
 
 def as_action(action) -> Action:
-    """Accept an :class:`Action`; a bare group means ``LeftAction(group)``."""
+    """``action`` if it is an :class:`Action`; a group or anything else is a ``TypeError``
+    that names the actions to choose from (the choice fixes the kinematics, so lieflow
+    does not guess it)."""
     if isinstance(action, Action):
         return action
     if isinstance(action, LieGroup):
-        return LeftAction(action)
+        G = f"lf.{action.symbol}" if action.symbol else "G"
+        raise TypeError(
+            f"action must be an action, not the group {action.name}: choose "
+            f"action=lf.RightAction({G}) for rates in the body frame (y' = y hat(xi), e.g. a "
+            f"gyroscope's angular velocity) or action=lf.LeftAction({G}) for rates in the "
+            f"spatial (world) frame (y' = hat(xi) y; it also moves vectors)")
     raise TypeError(
         "action must be an Action such as lf.LeftAction(lf.SO3) or lf.RightAction(lf.SE3); "
         f"got {action!r}"

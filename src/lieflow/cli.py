@@ -17,8 +17,11 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
+import sys
 from pathlib import Path
 
+from . import __version__
 from .examples import figure1
 from .examples.registry import SIMULATIONS, STUDIES
 from .examples.studies import METHODS as STUDY_METHODS
@@ -155,6 +158,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The ``lieflow`` argument parser with its four subcommands."""
     parser = _Parser(prog="lieflow", description="Lie group integrators: the seed's experiments "
                      "and examples from the command line.")
+    parser.add_argument("--version", action="version", version=f"lieflow {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     method_names = sorted(METHODS)
     _add_figure1(sub)
@@ -182,8 +186,13 @@ def main(argv=None) -> int:
         for module, extra in args.needs(args):
             require(module, extra)
         args.run(args)
+        sys.stdout.flush()
     except MissingDependency as err:
         parser.exit(2, f"lieflow {args.command}: {err}\n")
     except ValueError as err:
         parser.exit(2, f"lieflow {args.command}: error: {err}\n")
+    except BrokenPipeError:
+        # the reader left (lieflow methods | head): end quietly; the rest of the output,
+        # flushed at exit, goes nowhere instead of raising again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
     return 0

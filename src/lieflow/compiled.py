@@ -153,7 +153,8 @@ def solve_compiled(problem, unroll=1, buffer=1024) -> Solution:
     if problem.needs_dense:
         return _recorded(problem, steps)
     return Solution(t=steps.t, y=steps.y, nfev=steps.nfev, outcome=outcome,
-                    message=outcome.message(**facts), method=problem.method.name,
+                    message=outcome.message(**facts) + rt.precision_note(steps.y),
+                    method=problem.method.name,
                     n_steps=len(steps.t) - 1, n_rejected=steps.rejected)
 
 
@@ -197,7 +198,7 @@ def _recorded(problem, steps: Steps) -> Solution:
     outcome, facts = record.run(accepted())
     # rkmk87's dense output evaluates the generator too, in record.system
     return record.solution(outcome, facts, steps.nfev + record.system.nfev, steps.rejected,
-                           asarray=jax.numpy.asarray)
+                           asarray=jax.numpy.asarray, note=rt.precision_note(steps.y))
 
 
 # --- adaptive steps --------------------------------------------------------------

@@ -20,12 +20,12 @@ from .methods import GeneratorError, System
 from .outcomes import Outcome
 from .problem import bind
 from .result import EnsembleSolution
-from .validation import check_callable, check_span, resolve_backend
+from .validation import check_callable, check_span, default_tol, resolve_backend
 
 
 def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
                    args=None, backend="numpy", n_steps=None, save="all", args_axis=0,
-                   check=True, tol=1e-10, unroll=1, devices=None,
+                   check=True, tol=None, unroll=1, devices=None, points=None,
                    block=64) -> EnsembleSolution:
     """Integrate ``N`` trajectories with fixed steps; the leading axis of ``y0s`` is ``N``.
 
@@ -37,7 +37,7 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         batched ``args``) and returns ``(N, dim)``; write it with ``...`` indexing
         (``y[..., 2, 1]``, ``np.swapaxes(y, -1, -2)``). On the JAX backend it gets one
         trajectory's point and parameters (``jax.vmap``), and must be traceable. A
-        generator written with ``lieflow._backend.namespace`` and ``...`` indexing serves
+        generator written with :func:`lieflow.array_namespace` and ``...`` indexing serves
         both.
     y0s : array_like, (N, *point_shape)
         Initial values (leading axis = trajectories). To share one initial value among
@@ -62,7 +62,12 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         Store every step, or only the initial and final states (``10^5`` trajectories of
         SO(3) over 1000 steps would need 7 GB stored in full).
     check : bool
-        Verify that every initial value lies on the manifold (to ``tol``).
+        Verify that every initial value lies on the manifold (to ``tol``; default as for
+        :func:`lieflow.solve`).
+    points : {None, "elements", "vectors"}
+        What the trajectories' points are, when their shape does not say: ``y0s`` shaped
+        like one group element (e.g. ``(3, 3)`` under ``LeftAction(SO3)``) is refused as
+        ambiguous unless ``points="vectors"``.
     unroll : int
         JAX only: steps per iteration of the compiled loop.
     devices : list of jax.Device, optional
@@ -99,13 +104,33 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     if y0_np.shape[0] == 0:
         raise ValueError("y0s holds no trajectories (leading axis of length 0)")
     action, method, coords = bind(action, method, coordinates, batch_shape=y0_np.shape[:1])
-    kind = action.point_kind(y0_np[0])
+    kind = _point_kind(action, y0_np, points)
     if check:
-        _check_points(action, kind, y0_np, tol)
+        _check_points(action, kind, y0_np, default_tol(y0s) if tol is None else tol)
     if backend == "jax":
         return _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_axis,
                              save, unroll, devices, block)
     return _ensemble_numpy(generator, y0_np, t, method, action, coords, kind, args, save)
+
+
+def _point_kind(action, y0s, points):
+    """What each trajectory's point is; ``y0s`` shaped like one group element is refused
+    unless ``points="vectors"`` says it holds vectors (it is far more often one element
+    passed where a batch belongs)."""
+    G = action.group
+    if points not in (None, "elements", "vectors"):
+        raise ValueError(f"points must be 'elements' or 'vectors' (or None); got {points!r}")
+    kind = action.point_kind(y0s[0])
+    if points is None and y0s.shape == G.point_shape and kind == "vector":
+        raise ValueError(
+            f"y0s of shape {y0s.shape} is one {G.name} element, not a batch: pass y0s[None] for "
+            f"one trajectory, np.broadcast_to(y0, (N,) + y0.shape) to share it among N "
+            f"parameter sets, or points='vectors' if it holds {y0s.shape[0]} vectors of "
+            f"shape {G.vector_shape}")
+    if points is not None and kind != points[:-1]:
+        raise ValueError(f"y0s holds points of shape {y0s.shape[1:]}, which "
+                         f"{type(action).__name__}({G.name}) takes as {kind}s, not {points}")
+    return kind
 
 
 def _check_points(action, kind, y0s, tol):
@@ -125,9 +150,12 @@ def _check_points(action, kind, y0s, tol):
 
 
 def _ended(t, y, nfev, method, backend, outcome=Outcome.COMPLETED, **facts):
-    """The :class:`~lieflow.result.EnsembleSolution` of one run."""
+    """The :class:`~lieflow.result.EnsembleSolution` of one run (its message says when the
+    JAX backend ran in float32)."""
+    note = rt.precision_note(y) if backend == "jax" else ""
     return EnsembleSolution(t=t, y=y, nfev=nfev, outcome=outcome,
-                            message=outcome.message(**facts), method=method.name, backend=backend)
+                            message=outcome.message(**facts) + note, method=method.name,
+                            backend=backend)
 
 
 def _nonfinite(finite, when):

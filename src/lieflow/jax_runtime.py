@@ -3,15 +3,14 @@
 Nothing here integrates; :mod:`lieflow.compiled` and :mod:`lieflow.ensemble` build
 their loops on it.
 
-Precision. The first call into the JAX path (:func:`load`: ``lf.integrate``,
-``backend="jax"``) imports JAX and turns on ``jax_enable_x64``, unless the environment
-variable ``JAX_ENABLE_X64`` is set, so states are float64 and agree with the NumPy path
-to round-off; inputs are cast to JAX's default float dtype (:func:`float_array`), so a
-float32 array made before that first call is promoted. Call :func:`setup` before tracing
-your own functions, so that the flag does not change under a trace. float32 works: set
-``JAX_ENABLE_X64=0`` before starting Python; the small-angle switch points of
-:mod:`lieflow.groups.coefficients` are tuned for float64 but both branches stay accurate
-to float32 round-off (measured accuracies: ``benchmarks/README.md``).
+Precision. lieflow never changes JAX's configuration behind the user's back. With
+JAX's default (x64 off) the compiled path computes in float32, and the solvers say so in
+their message; for float64, and agreement with the NumPy path to round-off, turn x64 on
+*before creating any JAX array*: ``jax.config.update("jax_enable_x64", True)``, the
+environment variable ``JAX_ENABLE_X64=1``, or :func:`setup` (which does the former).
+Inputs are cast to JAX's default float dtype (:func:`float_array`). The small-angle switch
+points of :mod:`lieflow.groups.coefficients` are tuned for float64 but both branches stay
+accurate to float32 round-off (measured accuracies: ``benchmarks/README.md``).
 
 Compiler options. On the CPU, the solvers' top-level compiled functions are compiled
 with XLA's older loop emitters (:data:`CPU_OPTIONS`), faster for the many small
@@ -23,7 +22,6 @@ which may run inside the user's own ``jit``, keeps JAX's defaults.
 from __future__ import annotations
 
 import math
-import os
 
 from .actions import Action
 from .methods import System
@@ -32,22 +30,34 @@ _modules = []
 
 
 def load():
-    """The ``jax`` module, imported once, with float64 on unless ``JAX_ENABLE_X64`` is set."""
+    """The ``jax`` module, imported once; its configuration is left as the user set it."""
     if not _modules:
         try:
             import jax
         except ImportError as err:  # pragma: no cover - exercised only without the extra
             raise ImportError("the compiled path needs JAX: pip install 'lieflow[jax]' "
                               "(or pip install jax)") from err
-        if "JAX_ENABLE_X64" not in os.environ:
-            jax.config.update("jax_enable_x64", True)
         _modules.append(jax)
     return _modules[0]
 
 
-def setup():
-    """Import JAX and turn on float64 (see the module docstring); returns the ``jax`` module."""
-    return load()
+def setup(x64=True):
+    """Import JAX and, with ``x64``, turn on float64 (``jax_enable_x64``): call it before
+    creating JAX arrays, since arrays made before keep float32. Returns the ``jax`` module."""
+    jax = load()
+    if x64:
+        jax.config.update("jax_enable_x64", True)
+    return jax
+
+
+#: Said in a result's message when the compiled path ran in float32.
+FLOAT32_NOTE = (" (in float32: JAX's x64 is off; for float64 call "
+                "jax.config.update('jax_enable_x64', True) before creating any JAX array)")
+
+
+def precision_note(y) -> str:
+    """:data:`FLOAT32_NOTE` when ``y`` is float32, else ``""``."""
+    return FLOAT32_NOTE if str(y.dtype) == "float32" else ""
 
 
 #: XLA CPU options for lieflow's top-level compiled functions: the older loop emitters

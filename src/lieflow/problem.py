@@ -15,8 +15,8 @@ import numpy as np
 from .control import StepControl
 from .coordinates import get_coordinates
 from .methods import Method, System, get_method, names_with
-from .validation import (check_action, check_callable, check_span, check_step, check_t_eval,
-                         event_list)
+from .validation import (check_action, check_callable, check_finite, check_span, check_step,
+                         check_t_eval, default_tol, event_list)
 
 
 @dataclass(frozen=True)
@@ -87,9 +87,13 @@ def bind(action, method, coordinates, kind="element", batch_shape=()):
     return action, method, coords
 
 
+#: The options of adaptive steps; None means "not given" (then StepControl's defaults).
+ADAPTIVE_OPTIONS = ("rtol", "atol", "first_step", "max_step", "max_steps")
+
+
 def define(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
-           check=True, tol=1e-10, rtol=1e-6, atol=1e-9, first_step=None, max_step=np.inf,
-           max_steps=1_000_000, dense_output=False, t_eval=None, events=None,
+           check=True, tol=None, rtol=None, atol=None, first_step=None, max_step=None,
+           max_steps=None, dense_output=False, t_eval=None, events=None,
            args=None) -> InitialValueProblem:
     """The :class:`InitialValueProblem` of :func:`lieflow.solve`'s arguments, each checked.
 
@@ -101,16 +105,23 @@ def define(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinat
     check_callable(generator, "generator", "generator(t, y)")
     t0, t1 = check_span(t_span)
     action = check_action(action)
-    y0 = np.array(y0, dtype=float)
+    tol = default_tol(y0) if tol is None else tol
+    y0 = check_finite(np.array(y0, dtype=float))
     kind = action.check_point(y0, tol) if check else action.point_kind(y0)
     action, method, coords = bind(action, method, coordinates, kind)
+    options = dict(zip(ADAPTIVE_OPTIONS, (rtol, atol, first_step, max_step, max_steps)))
     control = None
     if h is None:
         if not method.adaptive:
             raise ValueError(f"method {method.name!r} has no error estimate: give a step size h, "
                              f"or choose an adaptive method ({names_with('adaptive')})")
-        control = StepControl.checked(rtol, atol, first_step, max_step, max_steps)
+        control = StepControl.checked(**{k: v for k, v in options.items() if v is not None})
     else:
+        given = [k for k, v in options.items() if v is not None]
+        if given:
+            raise ValueError(f"h = {h!r} asks for fixed steps, which do not use "
+                             f"{', '.join(given)}: leave out h for adaptive steps controlled by "
+                             "them, or leave them out")
         h = check_step(h)
     t_eval, events = check_t_eval(t_eval, t0, t1), event_list(events)
     problem = InitialValueProblem(generator, y0, t0, t1, action, coords, method, kind, h, control,

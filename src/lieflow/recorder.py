@@ -92,14 +92,14 @@ class Recorder:
             self.pieces.append(piece if t_end == t_new else piece.truncated(t_end))
 
     def solution(self, outcome: Outcome, facts: dict, nfev: int, n_rejected: int = 0,
-                 asarray=np.asarray) -> Solution:
+                 asarray=np.asarray, note: str = "") -> Solution:
         """The :class:`~lieflow.result.Solution`; ``asarray`` makes its ``t`` and ``y``
-        (``jax.numpy.asarray`` on the compiled path)."""
+        (``jax.numpy.asarray`` on the compiled path), ``note`` ends its message."""
         t = np.array(self.t, dtype=float)
         y = np.array(self.y) if self.y else np.empty((0,))
         ev_t, ev_y = self.tracker.results() if self.tracker is not None else (None, None)
         return Solution(t=asarray(t), y=asarray(y), nfev=nfev, outcome=outcome,
-                        message=outcome.message(**facts), method=self.method.name,
+                        message=outcome.message(**facts) + note, method=self.method.name,
                         sol=DenseSolution(self.pieces) if self.pieces else None,
                         t_events=ev_t, y_events=ev_y, n_steps=self.n_steps, n_rejected=n_rejected)
 

@@ -2,8 +2,11 @@
 
 The equations are, for a matrix group ``G`` with algebra vectors ``w`` (shape ``(dim,)``),
 
-* ``side="left"`` (body velocity):     ``g' = g hat(w)``, ``w' = accel(t, g, w)``;
-* ``side="right"`` (spatial velocity): ``g' = hat(w) g``, ``w' = accel(t, g, w)``.
+* ``rates="body"`` (``side="left"``):     ``g' = g hat(w)``, ``w' = accel(t, g, w)``;
+* ``rates="spatial"`` (``side="right"``): ``g' = hat(w) g``, ``w' = accel(t, g, w)``.
+
+(``side`` names the trivialisation of ``TG`` below; ``rates`` the frame of ``w``, the
+word :func:`lieflow.solve`'s actions use: body rates are ``lf.RightAction``.)
 
 The pair ``(g, w)`` is a point of ``TG``, which is itself a Lie group, the semidirect
 product ``G x| g`` of seed Table I (:class:`~lieflow.groups.semidirect.SemidirectProduct`),
@@ -46,7 +49,7 @@ from .methods import GeneratorError
 from .outcomes import Outcome
 from .result import Solution
 from .solve import solve
-from .validation import check_callable, event_list, resolve_backend
+from .validation import check_callable, default_tol, event_list, resolve_backend
 
 FORMULATIONS = ("semidirect", "direct")
 #: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on as
@@ -247,6 +250,22 @@ def tangent_bundle(G, side="left", formulation="semidirect") -> TangentBundle:
         return TangentBundle(G, side, formulation)
 
 
+#: The frame of the velocity -> the trivialisation of TG that integrates it.
+RATES = {"body": "left", "spatial": "right"}
+
+
+def trivialisation(rates=None, side=None) -> str:
+    """``"left"`` or ``"right"`` from ``rates`` (``"body"``, the default, or ``"spatial"``)
+    or its older name ``side``; both given must agree."""
+    if rates is not None and rates not in RATES:
+        raise ValueError(f"rates must be 'body' (g' = g hat(w)) or 'spatial' (g' = hat(w) g); "
+                         f"got {rates!r}")
+    if side is not None and rates is not None and RATES[rates] != side:
+        raise ValueError(f"rates={rates!r} and side={side!r} contradict each other: give "
+                         "rates only ('body' is side='left', 'spatial' is side='right')")
+    return side if side is not None else RATES[rates or "body"]
+
+
 def _check_group_and_side(G, side):
     if not isinstance(G, LieGroup):
         raise TypeError(f"group must be a LieGroup such as lf.SO3 or lf.SE3; got {G!r}")
@@ -256,6 +275,7 @@ def _check_group_and_side(G, side):
 
 def _initial_state(G, g0, w0, check, tol):
     """``(g0, w0)`` as float arrays, with errors that name them."""
+    tol = default_tol(g0) if tol is None else tol
     g0 = np.array(g0, dtype=float)
     w0 = np.array(w0, dtype=float)
     if g0.shape != G.point_shape:
@@ -273,20 +293,20 @@ def _initial_state(G, g0, w0, check, tol):
     return g0, w0
 
 
-def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4", side="left",
-                       formulation="semidirect", coordinates="exp", check=True, tol=1e-10,
-                       backend=None, **options) -> SecondOrderSolution:
+def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4", side=None,
+                       formulation="semidirect", coordinates="exp", check=True, tol=None,
+                       backend=None, rates=None, **options) -> SecondOrderSolution:
     """Integrate ``g' = g hat(w)``, ``w' = accel(t, g, w)`` on ``TG``.
 
     Parameters
     ----------
     accel : callable
-        ``accel(t, g, w) -> (dim,)``: the velocity's derivative, given ``g`` ``(n, n)``
-        and ``w`` ``(dim,)``.
-    g0 : (n, n) array_like
+        ``accel(t, g, w) -> (dim,)``: the velocity's derivative, given ``g`` (shaped
+        ``group.point_shape``: ``(n, n)``, or ``(4,)`` for ``lf.S3``) and ``w`` ``(dim,)``.
+    g0 : array_like
         Initial configuration, an element of ``group``.
     w0 : (dim,) array_like
-        Initial velocity (body velocity for ``side="left"``).
+        Initial velocity, in the frame ``rates`` names.
     t_span : (t0, t1)
     h : float, optional
         Fixed step size; the last step is shortened to land on ``t1``. Leave it out for
@@ -296,8 +316,13 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     method : str or Method
         Any method of :func:`lieflow.methods`, or e.g. ``lf.RKMK(tableau)``; ``"rk4"``
         is the extrinsic baseline (classical RK4 on the embedding).
-    side : {"left", "right"}
-        ``g' = g hat(w)`` or ``g' = hat(w) g``.
+    rates : {"body", "spatial"}
+        The frame of the velocity ``w``: ``"body"`` (default), ``g' = g hat(w)``, the
+        kinematics ``lf.solve`` integrates with ``lf.RightAction``; ``"spatial"``,
+        ``g' = hat(w) g``, ``lf.LeftAction``'s.
+    side : {"left", "right"}, optional
+        The older name of the same choice, after the trivialisation of ``w``:
+        ``"left"`` is ``rates="body"``, ``"right"`` is ``rates="spatial"``.
     formulation : {"semidirect", "direct"}
         Integrate on ``G x| g`` (default) or on ``G x R^dim`` (velocity advanced
         additively); see the module docstring.
@@ -337,7 +362,7 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
         raise TypeError(f"solve_second_order got unexpected options {unknown}; it passes on "
                         f"{sorted(SOLVE_OPTIONS | {'dense_output', 'events'})} to lieflow.solve")
     backend = resolve_backend(backend, g0, w0)
-    bundle = tangent_bundle(group, side, formulation)
+    bundle = tangent_bundle(group, trivialisation(rates, side), formulation)
     generator = bundle.traceable_generator(accel) if backend == "jax" else bundle.generator(accel)
     g0, w0 = _initial_state(group, g0, w0, check, tol)
     events = [bundle.event(ev) for ev in event_list(events)] or None
@@ -348,8 +373,8 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     return SecondOrderSolution.from_solution(sol, *bundle.unpack(sol.y), formulation, bundle.unpack)
 
 
-def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", rtol=1e-13,
-                   atol=1e-13, t_eval=None) -> SecondOrderSolution:
+def solve_embedded(accel, g0, w0, t_span, group, side=None, method="DOP853", rtol=1e-13,
+                   atol=1e-13, t_eval=None, rates=None) -> SecondOrderSolution:
     """The same system by SciPy's ``solve_ivp`` on the embedding ``R^(n*n + dim)``.
 
     The state is ``z = (g.ravel(), w)`` and ``z' = ((g hat(w)).ravel(), accel(t, g, w))``
@@ -359,7 +384,7 @@ def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", r
 
     Parameters
     ----------
-    accel, g0, w0, t_span, group, side
+    accel, g0, w0, t_span, group, rates, side
         As for :func:`solve_second_order`.
     method, rtol, atol, t_eval
         Passed to ``scipy.integrate.solve_ivp``.
@@ -369,8 +394,9 @@ def solve_embedded(accel, g0, w0, t_span, group, side="left", method="DOP853", r
     SecondOrderSolution
         ``y`` holds the ``(K, n*n + dim)`` states; ``method`` is ``"scipy:<method>"``.
     """
+    side = trivialisation(rates, side)
     _check_group_and_side(group, side)
-    g0, w0 = _initial_state(group, g0, w0, check=True, tol=1e-10)
+    g0, w0 = _initial_state(group, g0, w0, check=True, tol=None)
     shape, k = group.point_shape, g0.size
 
     def rhs(t, z):

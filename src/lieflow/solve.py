@@ -25,8 +25,8 @@ from .validation import resolve_backend
 
 
 def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
-          check=True, tol=1e-10, rtol=1e-6, atol=1e-9, first_step=None, max_step=np.inf,
-          max_steps=1_000_000, dense_output=False, t_eval=None, events=None,
+          check=True, tol=None, rtol=None, atol=None, first_step=None, max_step=None,
+          max_steps=None, dense_output=False, t_eval=None, events=None,
           backend=None, args=None, unroll=1, buffer=1024) -> Solution:
     """Integrate an ODE on a manifold by a Lie group method, with fixed or adaptive steps.
 
@@ -50,17 +50,25 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
         ``lf.LeftAction(G)``, ``lf.RightAction(G)`` or ``lf.ConjugationAction(G)``.
     coordinates : {"exp", "cayley"}
     check : bool
-        Verify that ``y0`` lies on the group (to ``tol``) before starting.
-    rtol, atol : float
+        Verify that ``y0`` lies on the group (to ``tol``) before starting. (``y0`` must
+        be finite either way.)
+    tol : float, optional
+        Membership tolerance of ``y0``; default 1e-10, or 64 ulps of ``y0``'s float type
+        when coarser (a float32 rotation passes at float32 round-off). ``G.project(y0)``
+        gives the nearest element of a point slightly off the group.
+    rtol, atol : float, optional
+        Adaptive steps only (defaults 1e-6 and 1e-9; giving them with ``h`` is an error).
         Adaptive steps keep the local error, measured as the displacement
         ``velocity(e, y1)`` (``hat(e) y1`` for a left action) that the algebra error
         estimate ``e`` of the step causes at the new point, below
         ``atol + rtol * max(|y0|, |y1|)`` elementwise in the RMS norm (SciPy's rule
         applied to the entries of the state).
     first_step, max_step : float, optional
-        Initial step (default: Hairer's heuristic) and bound on the step size.
-    max_steps : int
-        Failure (``success=False``) after this many attempted steps.
+        Adaptive steps: initial step (default: Hairer's heuristic) and bound on the step
+        size (default none).
+    max_steps : int, optional
+        Adaptive steps: failure (``success=False``) after this many attempted steps
+        (default 10^6).
     dense_output : bool
         Attach ``sol.sol``, the continuous extension mapped through the action.
     t_eval : array_like, optional

@@ -12,6 +12,7 @@ import math
 import numpy as np
 
 from .actions import Action, as_action
+from .groups.base import default_tol  # noqa: F401  (the drivers' default, with the check)
 
 #: The backends of :func:`lieflow.solve`, :func:`lieflow.solve_second_order` and
 #: :func:`lieflow.solve_ensemble`.
@@ -45,20 +46,20 @@ def check_span(t_span) -> tuple[float, float]:
     return t0, t1
 
 
-def check_positive(value, what: str) -> float:
-    """``value`` as a float > 0 (``inf`` allowed)."""
+def check_positive(value, what: str, hint: str = "") -> float:
+    """``value`` as a float > 0 (``inf`` allowed); ``hint`` ends the error message."""
     try:
         value = float(value)
     except (TypeError, ValueError):
         raise ValueError(f"{what} must be a positive number; got {value!r}") from None
     if math.isnan(value) or value <= 0:
-        raise ValueError(f"{what} must be positive (its sign follows t_span); got {what} = {value!r}")
+        raise ValueError(f"{what} must be positive{hint}; got {what} = {value!r}")
     return value
 
 
 def check_step(h, what: str = "step h") -> float:
-    """A step size: a positive, finite float."""
-    h = check_positive(h, what)
+    """A step size: a positive, finite float (the direction comes from ``t_span``)."""
+    h = check_positive(h, what, " (its sign follows t_span: give its size)")
     if not math.isfinite(h):
         raise ValueError(f"{what} must be finite; got {h!r}")
     return h
@@ -76,6 +77,14 @@ def check_callable(fn, what: str, signature: str):
     if not callable(fn):
         raise TypeError(f"{what} must be callable as {signature}; got {fn!r}")
     return fn
+
+
+def check_finite(y, what: str = "y0"):
+    """``y`` if every entry is finite, else a ``ValueError`` (checked even with
+    ``check=False``: a NaN start would only fail later, and blame the step)."""
+    if not np.all(np.isfinite(y)):
+        raise ValueError(f"{what} contains NaN or inf")
+    return y
 
 
 def check_action(action) -> Action:

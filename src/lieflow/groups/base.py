@@ -57,6 +57,16 @@ def _oriented(u, side: str):
     raise ValueError(f"side must be 'left' or 'right', got {side!r}")
 
 
+def default_tol(x) -> float:
+    """The membership tolerance for a point given as ``x``: 1e-10, or 64 ulps of its float
+    type when that is coarser (float32: 7.6e-6), so a rotation stored in float32 passes
+    at float32 round-off."""
+    dtype = np.asarray(x).dtype
+    eps = np.finfo(dtype).eps if dtype.kind == "f" else np.finfo(float).eps
+    return max(1e-10, 64 * float(eps))
+
+
+
 class LieGroup:
     """A matrix Lie group: required data and the API derived from it.
 
@@ -72,6 +82,8 @@ class LieGroup:
     """
 
     name: str = "G"
+    #: the Python name of a shipped group (``lf.<symbol>``), for messages; None for others
+    symbol: str | None = None
     dim: int
     n: int
     quadratic: bool = False
@@ -173,8 +185,15 @@ class LieGroup:
         g = np.asarray(g, dtype=float)
         return {"singular (1 if cond(g) > 1e12)": np.where(np.linalg.cond(g) > 1e12, 1.0, 0.0)}
 
-    def check(self, g, tol: float = 1e-10):
-        """Raise ``ValueError`` naming the first defect of ``g`` above ``tol``."""
+    def project(self, g):
+        """The nearest element of the group to ``g`` (slightly off it: rounded, float32,
+        drifted). Groups with a defect define it (the polar factor for rotations)."""
+        raise NotImplementedError(f"{self.name} has no projection onto it")
+
+    def check(self, g, tol: float | None = None):
+        """Raise ``ValueError`` naming the first defect of ``g`` above ``tol`` (default:
+        :func:`default_tol` of ``g``: 1e-10, or 64 ulps of a coarser float type)."""
+        tol = default_tol(g) if tol is None else tol
         g = np.asarray(g, dtype=float)
         k = len(self.point_shape)
         if g.shape[g.ndim - k:] != self.point_shape:
@@ -187,10 +206,11 @@ class LieGroup:
             if worst > tol:
                 raise ValueError(
                     f"not an element of {self.name}: {label} = {worst:.3g} > tol = {tol:g}; "
-                    "project it onto the group first, or pass check=False"
+                    f"{'lf.' + self.symbol if self.symbol else 'G'}.project(g) gives the nearest "
+                    "element, or pass check=False"
                 )
 
-    def is_member(self, g, tol: float = 1e-10) -> bool:
+    def is_member(self, g, tol: float | None = None) -> bool:
         """True when every defect of ``g`` is at most ``tol``."""
         try:
             self.check(g, tol)

@@ -32,13 +32,17 @@ class MatrixGroup(LieGroup):
         :meth:`LieGroup.defects`); defaults to invertibility only.
     quadratic : bool
         Whether the Cayley map takes the algebra into the group.
+    projection : callable, optional
+        ``g -> nearest element`` (:meth:`project`); without one, only invertible
+        matrices are required (GL) and ``project`` returns ``g``.
     exact_dexpinv : bool
         If False (the default), integrators of order ``p`` truncate the ``dexpinv``
         series at ``ad_u^(p-2)`` (enough for order ``p``, REFERENCES 1.2) instead of
         summing it to round-off; ``dexpinv(u, v)`` itself always sums to round-off.
     """
 
-    def __init__(self, basis, name="G", defects=None, quadratic=False, exact_dexpinv=False):
+    def __init__(self, basis, name="G", defects=None, quadratic=False, exact_dexpinv=False,
+                 projection=None):
         basis = np.asarray(basis, dtype=float)
         if basis.ndim != 3 or basis.shape[1] != basis.shape[2]:
             raise ValueError(f"basis must have shape (dim, n, n); got {basis.shape}")
@@ -50,6 +54,7 @@ class MatrixGroup(LieGroup):
         self._dual = np.linalg.pinv(flat)  # (n*n, dim): vee(X) = X.flat @ dual
         self.name = name
         self._defects = defects
+        self._projection = projection
         self.quadratic = quadratic
         self.exact_dexpinv = exact_dexpinv
         C = np.empty((self.dim, self.dim, self.dim))
@@ -84,6 +89,9 @@ class MatrixGroup(LieGroup):
         return np.einsum("...i,...j,ijk->...k", np.asarray(a, float), np.asarray(b, float),
                          self.structure_constants)
 
+    def project(self, g):
+        return self._projection(g) if self._projection is not None else np.asarray(g, float) + 0.0
+
     def defects(self, g):
         if self._defects is None:
             return super().defects(g)
@@ -108,6 +116,15 @@ def GL(n: int) -> MatrixGroup:
     return MatrixGroup(basis, name=f"GL({n})")
 
 
+def _unit_determinant(g):
+    """``g / det(g)^(1/n)``: the nearest element of SL(n) along the scaling (det > 0)."""
+    g = np.asarray(g, dtype=float)
+    det = np.linalg.det(g)
+    if np.any(det <= 0):
+        raise ValueError("SL(n).project needs det(g) > 0 (a scaling cannot fix the sign)")
+    return g / (det ** (1.0 / g.shape[-1]))[..., None, None]
+
+
 def SO(n: int) -> MatrixGroup:
     """Special orthogonal group ``SO(n)``.
 
@@ -120,14 +137,26 @@ def SO(n: int) -> MatrixGroup:
                  _unit(3, 1, 0) - _unit(3, 0, 1)]
     else:
         basis = [_unit(n, j, i) - _unit(n, i, j) for i in range(n) for j in range(i + 1, n)]
-    return MatrixGroup(basis, name=f"SO({n})", defects=orthogonality_defects, quadratic=True)
+    return MatrixGroup(basis, name=f"SO({n})", defects=orthogonality_defects, quadratic=True,
+                       projection=nearest_rotation)
 
 
 def SL(n: int) -> MatrixGroup:
     """Special linear group ``SL(n)``: off-diagonal ``E_ij`` then ``E_ii - E_nn``."""
     basis = [_unit(n, i, j) for i in range(n) for j in range(n) if i != j]
     basis += [_unit(n, i, i) - _unit(n, n - 1, n - 1) for i in range(n - 1)]
-    return MatrixGroup(basis, name=f"SL({n})", defects=_det_defect)
+    return MatrixGroup(basis, name=f"SL({n})", defects=_det_defect, projection=_unit_determinant)
+
+
+def nearest_rotation(R):
+    """The rotation nearest to ``R`` ``(..., n, n)`` in the Frobenius norm: the orthogonal
+    polar factor ``U diag(1, .., 1, det(U V^T)) V^T`` of ``R = U S V^T`` (Higham, *Functions
+    of Matrices*, 2008, sec. 8.1); the sign fix keeps ``det = +1``."""
+    R = np.asarray(R, dtype=float)
+    U, _, Vt = np.linalg.svd(R)
+    d = np.sign(np.linalg.det(U @ Vt))
+    U = np.concatenate([U[..., :-1], U[..., -1:] * d[..., None, None]], axis=-1)
+    return U @ Vt
 
 
 def orthogonality_defects(R):

@@ -164,6 +164,10 @@ class DirectProduct(LieGroup):
     def inverse(self, a):
         return self.join([G.inverse(x) for G, x in zip(self.factors, self.split(a))])
 
+    def project(self, g):
+        """Each factor projected (off-diagonal blocks dropped)."""
+        return self.join([G.project(x) for G, x in zip(self.factors, self.split(g))])
+
     def defects(self, g):
         """Each factor's defects of its diagonal block, and the size of the off-diagonal part."""
         g = np.asarray(g, dtype=float)

@@ -66,6 +66,10 @@ class Rn(LieGroup):
         xp = namespace(a)
         return 2.0 * _eye(self.n, a) - asarray(a, xp)  # [[I, -x], [0, 1]]
 
+    def project(self, g):
+        """``[[I, x], [0, 1]]`` with the ``x`` of ``g``."""
+        return self.exp(self.vee(np.asarray(g, dtype=float)))
+
     def defects(self, g):
         g = np.asarray(g, dtype=float)
         eye = np.eye(self.dim)
@@ -160,6 +164,9 @@ class Euclidean(Rn):
 
     def inverse(self, a):
         return -asarray(a)
+
+    def project(self, x):
+        return np.asarray(x, dtype=float) + 0.0
 
     def defects(self, x):
         return {}

@@ -69,6 +69,8 @@ class _S3(RotationAlgebra):
     every axis) it returns ``(2 pi, 0, 0)``. Membership: ``| |q| - 1 |`` at most ``tol``.
     """
 
+    symbol = "S3"
+
     name = "S3"
     matrix_points = False
     point_shape = (4,)

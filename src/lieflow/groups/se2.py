@@ -43,6 +43,11 @@ class _RigidMotions(LieGroup):
         Rt = xp.swapaxes(R, -1, -2)
         return self._pose(Rt, -xp.matmul(Rt, p[..., None])[..., 0])
 
+    def project(self, g):
+        """``[[nearest_rotation(R), p], [0, 1]]``: the rotation block projected, ``p`` kept."""
+        R, p = self._split(np.asarray(g, dtype=float))
+        return self._pose(self.rotations.project(R), p)
+
     def defects(self, g):
         g = np.asarray(g, dtype=float)
         R, _ = self._split(g)
@@ -89,6 +94,8 @@ class _SE2(_RigidMotions):
     All of it is checked against the generic series and ``expm`` in
     ``tests/test_closed_forms.py``.
     """
+
+    symbol = "SE2"
 
     name = "SE(2)"
     dim = 3

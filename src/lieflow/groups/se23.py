@@ -53,6 +53,8 @@ class _SE23(LieGroup):
     """Extended poses SE_2(3), ``dim = 9``, ``n = 5``; see the module docstring for the
     element layout ``[[R, v, p], ...]`` and the algebra ordering ``(nu, rho, omega)``."""
 
+    symbol = "SE23"
+
     name = "SE_2(3)"
     dim = 9
     n = 5
@@ -104,6 +106,11 @@ class _SE23(LieGroup):
         Rt = xp.swapaxes(R, -1, -2)
         return self._element(Rt, -xp.matmul(Rt, v[..., None])[..., 0],
                              -xp.matmul(Rt, p[..., None])[..., 0])
+
+    def project(self, g):
+        """The rotation block projected (polar factor), ``v`` and ``p`` kept, exact rows."""
+        R, v, p = self._split(np.asarray(g, dtype=float))
+        return self._element(SO3.project(R), v, p)
 
     def defects(self, g):
         g = np.asarray(g, dtype=float)

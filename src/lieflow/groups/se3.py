@@ -64,6 +64,8 @@ class _SE3(_RigidMotions):
       ``[[J_l^{-1}, -J_l^{-1} Q J_l^{-1}], [0, J_l^{-1}]]`` (ERRATA 8: minus sign).
     """
 
+    symbol = "SE3"
+
     name = "SE(3)"
     dim = 6
     n = 4

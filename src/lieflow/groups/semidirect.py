@@ -213,6 +213,18 @@ class SemidirectProduct(LieGroup):
         g_inv = self.G.inverse(g)
         return self.pack(g_inv, -self.G.Ad(g if self.side == "left" else g_inv, w))
 
+    def project(self, M):
+        """``g`` projected onto ``G``; ``w`` the algebra vector of the trivialised corner
+        (least squares), so the block structure is exact again."""
+        M = np.asarray(M, dtype=float)
+        if not self.matrix_points:
+            g, w = self.unpack(M)
+            return self.pack(self.G.project(g), w)
+        g, corner = self._blocks(M)
+        g_inv = np.linalg.inv(g)
+        W = g_inv @ corner if self.side == "left" else corner @ g_inv
+        return self.pack(self.G.project(g), self.G.vee(W))
+
     def defects(self, M):
         """Block structure of ``M`` and ``G``'s defects of its diagonal block.
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from .._backend import asarray, namespace
 from .base import LieGroup
-from .matrix import orthogonality_defects
+from .matrix import nearest_rotation, orthogonality_defects
 
 
 class _SO2(LieGroup):
@@ -16,6 +16,8 @@ class _SO2(LieGroup):
     ``atan2``, valued in ``[-pi, pi]``. The group is abelian: the bracket and ``ad`` are
     zero, ``Ad`` and ``dexp``/``dexpinv`` (both sides) are the identity.
     """
+
+    symbol = "SO2"
 
     name = "SO(2)"
     dim = 1
@@ -46,6 +48,10 @@ class _SO2(LieGroup):
 
     def inverse(self, R):
         return namespace(R).swapaxes(R, -1, -2)
+
+    def project(self, R):
+        """The nearest rotation (the orthogonal polar factor, :func:`~lieflow.groups.matrix.nearest_rotation`)."""
+        return nearest_rotation(R)
 
     def defects(self, R):
         return orthogonality_defects(R)

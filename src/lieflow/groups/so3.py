@@ -8,7 +8,7 @@ import numpy as np
 from .._backend import asarray, assemble, components, kernel_namespace, namespace
 from . import coefficients as coef
 from .base import LieGroup
-from .matrix import orthogonality_defects
+from .matrix import nearest_rotation, orthogonality_defects
 
 # vee(W) = (W21, W02, W10) - (W12, W20, W01), halved
 _VEE_ROW = np.array([2, 0, 1])
@@ -133,6 +133,8 @@ class _SO3(RotationAlgebra):
     The scalar coefficients come from :mod:`lieflow.groups.coefficients`.
     """
 
+    symbol = "SO3"
+
     name = "SO(3)"
     n = 3
     quadratic = True
@@ -180,6 +182,10 @@ class _SO3(RotationAlgebra):
 
     def inverse(self, R):
         return namespace(R).swapaxes(R, -1, -2)
+
+    def project(self, R):
+        """The nearest rotation (the orthogonal polar factor, :func:`~lieflow.groups.matrix.nearest_rotation`)."""
+        return nearest_rotation(R)
 
     def defects(self, R):
         return orthogonality_defects(R)

@@ -67,6 +67,23 @@ class GeneratorError(RuntimeError):
         self.outcome, self.facts = outcome, facts
         super().__init__(outcome.describe(**facts))
 
+    def as_mistake(self, point_shape) -> Exception:
+        """The exception for this failure at the generator's first call: a ``TypeError``
+        (it raised) or ``ValueError`` (wrong shape) that says how lieflow calls it."""
+        who = self.facts.get("who", "generator")
+        call = "accel(t, g, w)" if who == "accel" else "generator(t, y)"
+        text = (f"{self} (its first call): lieflow calls {call} with the time first, as "
+                f"scipy.integrate.solve_ivp calls fun(t, y), and the point of shape "
+                f"{tuple(point_shape)}")
+        if self.outcome is Outcome.GENERATOR_SHAPE:
+            expected = self.facts.get("expected", ())
+            if len(expected) > 1:  # a batch: the NumPy ensemble passes all points at once
+                text += (f"; on the NumPy backend, solve_ensemble calls it once with the whole "
+                         f"batch and needs {expected}: index with ... (y[..., 0, 1]) and stack "
+                         "along axis=-1")
+            return ValueError(text)
+        return TypeError(text)
+
 
 class System:
     """A generator bound to an action and a coordinate map, as the methods see it.
@@ -104,20 +121,31 @@ class System:
         return self.generator(t, y) if self.args is None else self.generator(t, y, self.args)
 
     def f(self, t, y):
-        """Evaluate the generator, counting the call and checking the shape."""
+        """Evaluate the generator, counting the call and checking the shape.
+
+        A generator that raises or returns the wrong shape on its *first* call has a
+        mistake in it (a signature, a shape): that raises, as SciPy's ``solve_ivp`` does.
+        Later, the same is a failure of the solve, which ends with ``success=False``.
+        """
         self.nfev += 1
         try:
             xi = np.asarray(self.evaluate(t, y), dtype=float)
-        except GeneratorError:  # already names the time and the cause (e.g. a wrapped accel)
+        except GeneratorError as err:  # already names the time and the cause (a wrapped accel)
+            if self.nfev == 1:
+                raise err.as_mistake(np.shape(y)) from err
             raise
-        except Exception as err:  # the user's code failed: the driver stops cleanly
-            raise GeneratorError(Outcome.GENERATOR_RAISED, who="generator", t=float(t),
-                                 error=f"{type(err).__name__}: {err}") from err
+        except Exception as err:  # the user's code failed
+            failure = GeneratorError(Outcome.GENERATOR_RAISED, who="generator", t=float(t),
+                                     error=f"{type(err).__name__}: {err}")
+            raise (failure.as_mistake(np.shape(y)) if self.nfev == 1 else failure) from err
         if xi.shape != self.xi_shape:
             if xi.size == np.prod(self.xi_shape, dtype=int) and xi.ndim <= 1:
                 return xi.reshape(self.xi_shape)
-            raise GeneratorError(Outcome.GENERATOR_SHAPE, who="generator", t=float(t),
-                                 shape=xi.shape, group=self.group.name, expected=self.xi_shape)
+            failure = GeneratorError(Outcome.GENERATOR_SHAPE, who="generator", t=float(t),
+                                     shape=xi.shape, group=self.group.name, expected=self.xi_shape)
+            if self.nfev == 1:
+                raise failure.as_mistake(np.shape(y))
+            raise failure
         return xi
 
     def first(self, t, y, f0=None):

@@ -1,0 +1,177 @@
+"""The mistakes a newcomer makes, each with the message (what is wrong, what to do) or the
+behaviour now expected. One test per row of the issue's table."""
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import lieflow as lf
+from lieflow.examples import example23
+
+SO3 = lf.SO3
+ACTION = lf.LeftAction(SO3)
+
+
+def spin(t, y):
+    return np.array([0.0, 0.0, 1.0])
+
+
+def test_a_group_where_an_action_belongs():
+    with pytest.raises(TypeError) as info:
+        lf.solve(spin, np.eye(3), (0, 1), h=0.1, action=SO3)
+    text = str(info.value)
+    assert "not the group SO(3)" in text
+    assert "lf.RightAction(lf.SO3)" in text and "body frame" in text
+    assert "lf.LeftAction(lf.SO3)" in text and "spatial" in text
+    with pytest.raises(TypeError, match="RightAction"):
+        lf.solve_ensemble(spin, np.eye(3)[None], (0, 1), h=0.1, action=SO3)
+
+
+def test_rtol_zero_says_what_is_wrong():
+    with pytest.raises(ValueError) as info:
+        lf.solve(spin, np.eye(3), (0, 1), method="rkmk45", rtol=0, action=ACTION)
+    assert str(info.value) == "rtol must be positive; got rtol = 0.0"  # no word of t_span
+    with pytest.raises(ValueError, match=r"its sign follows t_span"):  # where it does apply
+        lf.solve(spin, np.eye(3), (0, 1), h=-0.1, action=ACTION)
+
+
+def test_one_rotation_instead_of_a_batch():
+    with pytest.raises(ValueError) as info:
+        lf.solve_ensemble(spin, np.eye(3), (0, 1), h=0.1, action=ACTION)
+    text = str(info.value)
+    assert "one SO(3) element, not a batch" in text and "y0s[None]" in text
+    assert "points='vectors'" in text
+    ens = lf.solve_ensemble(lambda t, v: np.tile([0.0, 0.0, 1.0], (3, 1)), np.eye(3), (0, 1),
+                            h=0.1, action=ACTION, points="vectors")  # three vectors of S^2
+    assert ens.success and ens.y.shape == (11, 3, 3)
+    one = lf.solve_ensemble(spin, np.eye(3)[None], (0, 1), h=0.1, action=ACTION)
+    assert one.success and one.y.shape == (11, 1, 3, 3)
+
+
+@pytest.mark.parametrize("generator, error, words", [
+    (lambda t, y: np.zeros(4), ValueError, "returned shape (4,) at t = 0.0; SO(3) needs"),
+    (lambda y, t: y[0] * np.ones(3), TypeError, "generator raised IndexError"),  # (y, t)
+])
+def test_a_wrong_generator_raises_at_its_first_call(generator, error, words):
+    with pytest.raises(error) as info:
+        lf.solve(generator, np.eye(3), (0, 1), h=0.1, action=ACTION)
+    text = str(info.value)
+    assert words in text
+    assert "lieflow calls generator(t, y) with the time first" in text
+    assert "point of shape (3, 3)" in text
+
+
+def test_a_generator_failing_later_ends_the_solve_with_its_steps():
+    def late(t, y):  # fine at first, wrong from t = 0.5 on: a numerical failure, not a mistake
+        if t > 0.5:
+            raise ZeroDivisionError("boom")
+        return spin(t, y)
+
+    sol = lf.solve(late, np.eye(3), (0, 1), h=0.1, action=ACTION)
+    assert not sol.success and sol.outcome is lf.Outcome.GENERATOR_RAISED
+    assert "t = 0.55" in sol.message and len(sol.t) == 6
+
+
+def test_nan_in_y0_with_check_false():
+    with pytest.raises(ValueError, match="y0 contains NaN or inf"):
+        lf.solve(spin, np.full((3, 3), np.nan), (0, 1), h=0.1, action=ACTION, check=False)
+
+
+def test_h_and_rtol_together():
+    with pytest.raises(ValueError) as info:
+        lf.solve(spin, np.eye(3), (0, 1), h=0.1, rtol=1e-8, atol=1e-9, action=ACTION)
+    assert "h = 0.1 asks for fixed steps, which do not use rtol, atol" in str(info.value)
+
+
+def test_rotations_off_the_group_and_in_float32():
+    R = SO3.exp(np.array([0.3, -0.2, 0.5]))
+    assert lf.solve(spin, R.astype(np.float32), (0, 1), h=0.1, action=ACTION).success
+    rounded = np.round(R, 6)
+    with pytest.raises(ValueError) as info:
+        lf.solve(spin, rounded, (0, 1), h=0.1, action=ACTION)
+    assert "lf.SO3.project(g) gives the nearest element" in str(info.value)
+    near = SO3.project(rounded)
+    assert lf.solve(spin, near, (0, 1), h=0.1, action=ACTION).success
+    assert np.abs(near - R).max() < 1e-6  # the projection moves it by the rounding only
+
+
+def test_a_single_point_generator_in_a_numpy_ensemble():
+    with pytest.raises(ValueError) as info:
+        lf.solve_ensemble(spin, np.stack([np.eye(3)] * 4), (0, 1), h=0.1, action=ACTION)
+    text = str(info.value)
+    assert "needs (4, 3)" in text and "the whole batch" in text and "y[..., 0, 1]" in text
+
+
+def test_one_word_for_body_and_spatial_rates():
+    def accel(t, g, w):
+        return -0.1 * w
+
+    kw = dict(h=0.1, group=SO3, method="rkmk4")
+    body = lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), rates="body", **kw)
+    old = lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), side="left", **kw)
+    np.testing.assert_array_equal(body.g, old.g)
+    # body rates in solve_second_order are lf.solve's RightAction kinematics
+    first = lf.solve(lambda t, R: np.exp(-0.1 * t) * np.ones(3), np.eye(3), (0, 1), h=0.1,
+                     method="rkmk4", action=lf.RightAction(SO3))
+    np.testing.assert_allclose(body.g[-1], first.y[-1], rtol=0, atol=1e-6)  # rk error
+    with pytest.raises(ValueError, match="contradict"):
+        lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), rates="body", side="right",
+                              **kw)
+
+
+def test_public_array_namespace():
+    assert lf.array_namespace(np.ones(3)) is np
+    assert example23.generator(0.0, np.eye(3)).shape == (3,)
+
+
+# --- JAX's configuration is the user's ---------------------------------------------------
+
+
+def run_python(code):
+    env = {k: v for k, v in os.environ.items() if k != "JAX_ENABLE_X64"}
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          timeout=300, env=env)
+
+
+def test_lieflow_leaves_jax_x64_alone():
+    pytest.importorskip("jax")
+    code = (
+        "import numpy as np, jax, jax.numpy as jnp, lieflow as lf\n"
+        "from lieflow.examples import example23 as ex\n"
+        "y0 = jnp.asarray(ex.Y0)  # made before lieflow's first call: float32\n"
+        "sol = lf.solve(ex.generator, y0, (0, 1), h=0.1, action=ex.ACTION)\n"
+        "assert not jax.config.jax_enable_x64, 'lieflow turned x64 on'\n"
+        "assert sol.y.dtype == jnp.float32, sol.y.dtype\n"
+        "assert 'in float32' in sol.message and 'jax_enable_x64' in sol.message, sol.message\n"
+        "g = jax.grad(lambda a: lf.integrate(lambda t, y, a: a * jnp.ones(3), y0, 0.0, 1.0, 10,\n"
+        "    action=ex.ACTION, args=a)[0, 0])(1.0)\n"
+        "assert g.dtype == jnp.float32\n"
+        "jax.config.update('jax_enable_x64', True)\n"
+        "sol = lf.solve(ex.generator, ex.Y0, (0, 1), h=0.1, action=ex.ACTION, backend='jax')\n"
+        "assert sol.y.dtype == jnp.float64 and 'float32' not in sol.message\n")
+    out = run_python(code)
+    assert out.returncode == 0, out.stderr[-2000:]
+
+
+# --- the command line ------------------------------------------------------------------------
+
+
+def test_cli_version():
+    out = subprocess.run([sys.executable, "-m", "lieflow", "--version"], capture_output=True,
+                         text=True, timeout=120)
+    assert out.returncode == 0 and out.stdout.strip() == f"lieflow {lf.__version__}"
+
+
+def test_cli_closed_pipe_ends_quietly():
+    # `lieflow methods | head -1`: the reader is gone before lieflow writes
+    read, write = os.pipe()
+    os.close(read)
+    try:
+        out = subprocess.run([sys.executable, "-m", "lieflow", "methods"], stdout=write,
+                             stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(write)
+    assert out.returncode == 0 and out.stderr == ""
