@@ -20,7 +20,8 @@ from .methods import GeneratorError, System
 from .outcomes import Outcome
 from .problem import bind
 from .result import EnsembleSolution
-from .validation import check_callable, check_span, default_tol, resolve_backend
+from .groups.base import default_tol
+from .validation import check_callable, check_span, resolve_backend
 
 
 def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, coordinates="exp",

@@ -15,8 +15,9 @@ import numpy as np
 from .control import StepControl
 from .coordinates import get_coordinates
 from .methods import Method, System, get_method, names_with
+from .groups.base import default_tol
 from .validation import (check_action, check_callable, check_finite, check_span, check_step,
-                         check_t_eval, default_tol, event_list)
+                         check_t_eval, event_list)
 
 
 @dataclass(frozen=True)

@@ -41,7 +41,7 @@ from scipy.integrate import solve_ivp
 
 from ._backend import namespace
 from .actions import LeftAction, RightAction
-from .groups.base import LieGroup
+from .groups.base import LieGroup, default_tol
 from .groups.product import DirectProduct
 from .groups.rn import Euclidean, Rn
 from .groups.semidirect import SemidirectProduct
@@ -49,7 +49,7 @@ from .methods import GeneratorError
 from .outcomes import Outcome
 from .result import Solution
 from .solve import solve
-from .validation import check_callable, default_tol, event_list, resolve_backend
+from .validation import check_callable, event_list, resolve_backend
 
 FORMULATIONS = ("semidirect", "direct")
 #: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on as

@@ -12,7 +12,6 @@ import math
 import numpy as np
 
 from .actions import Action, as_action
-from .groups.base import default_tol  # noqa: F401  (the drivers' default, with the check)
 
 #: The backends of :func:`lieflow.solve`, :func:`lieflow.solve_second_order` and
 #: :func:`lieflow.solve_ensemble`.

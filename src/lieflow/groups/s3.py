@@ -29,7 +29,7 @@ import numpy as np
 
 from .._backend import asarray, assemble, components, kernel_namespace, namespace
 from . import coefficients as coef
-from .so3 import SO3, RotationAlgebra, cross_components, dot_components, scipy_rotation
+from .so3 import SO3, RotationAlgebra, cross_components, scipy_rotation
 
 
 def hamilton_components(p, q):
