@@ -2,21 +2,23 @@
 
 ``lieflow convergence PROBLEM`` runs ``STUDIES[PROBLEM]()`` (a
 :class:`lieflow.examples.studies.Study`); ``lieflow simulate EXAMPLE`` calls
-``SIMULATIONS[EXAMPLE](t1=..., method=..., h=..., plot=...)`` with the options given.
+``SIMULATIONS[EXAMPLE](t1=..., method=..., h=..., plot=...)`` with the options given
+(``spacecraft``: :func:`lieflow.examples.spacecraft.command`, its ``simulate`` on S^3).
 """
 
 from __future__ import annotations
 
-from . import example23, free_rigid_body, heavy_top, multirotor, pendulum, pendulum2, rigid_body, suav
+from . import (example23, free_rigid_body, heavy_top, multirotor, pendulum, pendulum2, rigid_body,
+               spacecraft, suav)
 
 #: ``{name: study}``: each ``study()`` returns a :class:`lieflow.examples.studies.Study`.
 STUDIES = {"example23": example23.study, "pendulum": pendulum.study,
            "rigid-body": rigid_body.study, "multirotor": multirotor.study, "suav": suav.study,
            "pendulum2": pendulum2.study, "heavy-top": heavy_top.study,
-           "free-rigid-body": free_rigid_body.study}
+           "free-rigid-body": free_rigid_body.study, "spacecraft": spacecraft.study}
 
 #: ``{name: simulate}``: each prints its summary and, with ``plot=FILE``, draws its figure.
 SIMULATIONS = {"multirotor": multirotor.simulate, "suav": suav.simulate,
                "pendulum": pendulum.simulate, "rigid-body": rigid_body.simulate,
                "pendulum2": pendulum2.simulate, "heavy-top": heavy_top.simulate,
-               "free-rigid-body": free_rigid_body.simulate}
+               "free-rigid-body": free_rigid_body.simulate, "spacecraft": spacecraft.command}
