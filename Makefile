@@ -24,6 +24,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.second_order
 	$(PY) -m benchmarks.adaptive
 	$(PY) -m benchmarks.compiled
+	$(PY) -m benchmarks.attitude
 
 clean:
 	rm -rf $(VENV) results
