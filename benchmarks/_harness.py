@@ -490,6 +490,6 @@ def jax_runtime(devices=None):
         count = os.cpu_count() if devices is None else devices
         os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={count}".strip()
     import jax
-    if "JAX_ENABLE_X64" not in os.environ:  # as lieflow's compiled path does on its first call
+    if "JAX_ENABLE_X64" not in os.environ:  # float64: lieflow leaves x64 to its user
         jax.config.update("jax_enable_x64", True)
     return jax

@@ -40,7 +40,8 @@ from scipy.integrate import solve_ivp
 
 from lieflow.examples import spacecraft as sc
 
-from ._harness import TARGET_ERROR, Run, checked, measure, parse_args, time_to_error, verdict
+from ._harness import (TARGET_ERROR, Run, checked, jax_runtime, measure, parse_args,
+                       time_to_error, verdict)
 
 T1 = 1000.0
 #: (backend, method, formulation) -> fixed steps; NumPy's reach only 1.5e-5 rad at
@@ -149,7 +150,7 @@ def compile_jax(jobs):
     ``{label: the slowest first call}`` (seconds; a new step count may compile again);
     no jobs without JAX."""
     try:
-        import jax  # noqa: F401  (the extra lieflow[jax])
+        jax_runtime()  # JAX with float64 (lieflow leaves x64 to its user)
     except ImportError:
         print("JAX not installed: no compiled-path rows (pip install 'lieflow[jax]')")
         return [], {}
@@ -276,7 +277,7 @@ def reference_state():
     rkmk87 at 1e-13 (compiled path when JAX is there: seconds instead of a minute)."""
     ref = sc.reference_solution(T1)
     try:
-        import jax  # noqa: F401
+        jax_runtime()  # JAX with float64 (lieflow leaves x64 to its user)
         backend = "jax"
     except ImportError:
         backend = "numpy"

@@ -41,7 +41,7 @@ import numpy as np
 import lieflow as lf
 from lieflow.examples import multirotor as mr
 
-from ._harness import (MULTIROTOR_T1 as T1, TARGET_ERROR, Run, checked, measure,
+from ._harness import (MULTIROTOR_T1 as T1, jax_runtime, TARGET_ERROR, Run, checked, measure,
                        median_us_per_step, parse_args, scipy_multirotor, time_to_error)
 
 #: (method, formulation) -> fixed steps; each list brackets error 1e-8
@@ -109,7 +109,7 @@ def jax_jobs(reference, runs):
     """The compiled-path jobs of ``runs`` (``(method, formulation) -> tolerances``) and
     ``{"method formulation": compile seconds}``; none without JAX."""
     try:
-        import jax  # noqa: F401  (the extra lieflow[jax])
+        jax_runtime()  # JAX with float64 (lieflow leaves x64 to its user)
     except ImportError:
         print("JAX not installed: no compiled-path rows (pip install 'lieflow[jax]')")
         return [], {}

@@ -110,6 +110,9 @@ def test_unit_quaternion_stays_unit_over_a_long_run():
 @pytest.mark.parametrize("torque", sc.ACCELS)
 def test_compiled_path_traces_both_torques(group, torque):
     pytest.importorskip("jax")
+    from lieflow import jax_runtime
+
+    jax_runtime.setup()  # float64, to compare with NumPy at round-off
     numpy = sc.run(group, "rkmk4", H, 20.0, torque)
     jax = sc.run(group, "rkmk4", H, 20.0, torque, backend="jax")
     # the same steps, other round-off (measured 4e-13 rad, 3e-12 rad/s)

@@ -7,7 +7,7 @@ velocity ``w`` (rad/s, ``(3,)``) obey
 ``g' = g hat(w)`` (body rates: ``q' = q (w/2, 0)``, ``R' = R hat(w)``) and
 ``I w' = (I w) x w + tau`` (Euler's equations in the body frame),
 
-integrated by :func:`lieflow.solve_second_order` with ``side="left"``. Data: ``I =
+integrated by :func:`lieflow.solve_second_order` with ``rates="body"``. Data: ``I =
 diag(10, 20, 30)`` kg m^2, ``w0 = (0.1, 2.0, 0.05)`` rad/s (nearly a spin about the
 intermediate axis, which is unstable: ``w_2`` flips sign every half period), ``g0`` the
 identity.
