@@ -11,6 +11,8 @@ from __future__ import annotations
 import importlib
 from typing import Callable
 
+import numpy as np
+
 #: The extra that installs matplotlib.
 PLOT_EXTRA = "plot"
 
@@ -164,6 +166,16 @@ def pair(path, title: str, left: Callable, right: Callable, size: tuple = (11, 4
     return finish(fig, title, path, dpi, announce=True)
 
 
+def few_ticks(ax, n: int = 4):
+    """At most ``n`` ticks on each axis of ``ax`` (2-D or 3-D), so labels do not run into
+    each other."""
+    from matplotlib.ticker import MaxNLocator
+
+    for axis in (ax.xaxis, ax.yaxis, getattr(ax, "zaxis", None)):
+        if axis is not None:
+            axis.set_major_locator(MaxNLocator(n))
+
+
 def convergence_figure(rows: list, title: str, path=None):
     """Error against step size, log-log, one line per method; saved to ``path`` if given.
 
@@ -180,10 +192,40 @@ def convergence_figure(rows: list, title: str, path=None):
     matplotlib.figure.Figure
     """
     fig, (ax,) = panels(1, (7, 5))
-    for name in dict.fromkeys(r["method"] for r in rows):
-        mine = [r for r in rows if r["method"] == name]
-        ax.loglog([r["h"] for r in mine], [r["error"] for r in mine], marker="o",
-                  label=f"{name} (order {mine[0]['order']}, observed {mine[-1]['observed']:.2f})")
+    runs = {name: [r for r in rows if r["method"] == name]
+            for name in dict.fromkeys(r["method"] for r in rows)}
+    drawn = {}
+    for name, mine in runs.items():
+        errors = np.array([r["error"] for r in mine])
+        twin = next((other for other, e in drawn.items()
+                     if e.shape == errors.shape and np.allclose(e, errors, rtol=0.02)), None)
+        ax.loglog([r["h"] for r in mine], errors, marker="o", linestyle="--" if twin else "-",
+                  label=_convergence_label(name, mine, twin))
+        drawn[name] = errors
+    _reference_slopes(ax, runs)
     ax.set(xlabel="step size h", ylabel="error at t1", title=title)
     ax.legend(fontsize="small")
     return finish(fig, path=path)
+
+
+def _convergence_label(name, mine, twin):
+    """``name (order p, observed q)``; the observed order is the last one fitted above
+    round-off (none when every error is at it), and a line drawn over another says so."""
+    fitted = [r["observed"] for r in mine if np.isfinite(r["observed"])]
+    observed = f"observed {fitted[-1]:.2f}" if fitted else "at round-off: no order"
+    label = f"{name} (order {mine[0]['order']}, {observed})"
+    return label + (f"; on top of {twin}" if twin else "")
+
+
+def _reference_slopes(ax, runs):
+    """A dotted ``h^p`` line for each stated order ``p``, a factor 4 below the first method
+    of that order at its largest step (beside its line, not on it), labelled there."""
+    first = {}
+    for mine in runs.values():
+        first.setdefault(mine[0]["order"], mine)
+    for p, mine in sorted(first.items()):
+        h = np.array([r["h"] for r in mine])
+        line = 0.25 * mine[0]["error"] * (h / h[0]) ** p
+        ax.loglog(h, line, color="grey", linestyle=":", linewidth=1)
+        ax.annotate(f"h^{p}", (h[0], line[0]), color="grey", fontsize="small",
+                    xytext=(-4, -4), textcoords="offset points", ha="right", va="top")

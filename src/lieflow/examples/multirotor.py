@@ -36,7 +36,7 @@ import numpy as np
 from .._backend import namespace
 from ..groups.se3 import SE3
 from ..groups.so3 import SO3, cross
-from ..plotting import finish, panels
+from ..plotting import few_ticks, finish, panels
 from ..second_order import solve_embedded, solve_second_order
 from .studies import (Study, begin_simulation, example_main, print_lines, second_order_study,
                       timed)
@@ -210,6 +210,7 @@ def draw_flight(sol, path, title: str):
     ax.scatter(*enu[-1], color="red", label="end")
     ax.set(xlabel="east (m)", ylabel="north (m)", zlabel="altitude (m)", title="path")
     ax.view_init(elev=20, azim=-150)
+    few_ticks(ax)  # the default crowds the 3-D axes' labels into each other
     ax.legend()
     roll, pitch, yaw = euler_angles(sol.g[:, :3, :3])
     for angle, label in ((roll, "roll"), (pitch, "pitch"), (np.unwrap(yaw), "yaw (unwrapped)")):

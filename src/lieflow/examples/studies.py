@@ -100,20 +100,28 @@ def second_order_study(run: Callable, reference: Callable, t1: float, what: str,
                  "reference DOP853 (rtol = atol = 1e-13) on the embedding")
 
 
-def slopes(hs, errors) -> list:
-    """Observed orders ``log(e_prev / e) / log(h_prev / h)``, NaN first.
+#: Errors below this measure round-off and the reference, not the method: no order is
+#: fitted to them (the references here are accurate to about 1e-13).
+ROUND_OFF = 1e-12
+
+
+def slopes(hs, errors, floor: float = ROUND_OFF) -> list:
+    """Observed orders ``log(e_prev / e) / log(h_prev / h)``, NaN first, and NaN where
+    either error is below ``floor`` (round-off has no order).
 
     Parameters
     ----------
     hs, errors : sequence of float
         Step sizes and their errors, of one length ``K``.
+    floor : float
 
     Returns
     -------
     list of float
         Length ``K``.
     """
-    return [math.nan] + [math.log(e0 / e1) / math.log(h0 / h1)
+    return [math.nan] + [math.log(e0 / e1) / math.log(h0 / h1) if min(e0, e1) >= floor
+                         else math.nan
                          for h0, h1, e0, e1 in zip(hs, hs[1:], errors, errors[1:])]
 
 
