@@ -1,6 +1,9 @@
 """lieflow: intrinsic ODE solvers on Lie groups and homogeneous spaces.
 
-``import lieflow as lf``; see ARCHITECTURE.md for the layers and README.md for a tour.
+``import lieflow as lf``; see README.md for a tour, ARCHITECTURE.md for the modules and
+docs/design.md for the layers. Docstrings cite the seed note's corrections as "ERRATA n"
+(the entries of docs/errata.md) and the literature as "REFERENCES n.m" (the sections of
+docs/references.md).
 """
 
 from .actions import ConjugationAction, LeftAction, RightAction

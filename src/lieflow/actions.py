@@ -1,4 +1,4 @@
-"""Group actions on homogeneous spaces (layer 2 of ARCHITECTURE.md).
+"""Group actions on homogeneous spaces (layer 2 of docs/design.md).
 
 An action says how a group element moves a point of the manifold, which ODE form it
 integrates, and therefore which trivialisation of ``dexpinv`` an RKMK method needs

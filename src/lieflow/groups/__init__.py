@@ -1,4 +1,4 @@
-"""Matrix Lie groups as namespaces of batched pure functions (layer 1 of ARCHITECTURE.md)."""
+"""Matrix Lie groups as namespaces of batched pure functions (layer 1 of docs/design.md)."""
 
 from .base import LieGroup
 from .matrix import GL, SL, SO, MatrixGroup
