@@ -4,12 +4,12 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench clean
+.PHONY: test demo bench docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,plot,jax]"
+	$(PY) -m pip install --quiet -e ".[test,plot,jax,docs]"
 	touch $(STAMP)
 
 test: $(STAMP)
@@ -24,6 +24,11 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.second_order
 	$(PY) -m benchmarks.adaptive
 	$(PY) -m benchmarks.compiled
+
+# the documentation site (docs/_build/html/index.html); warnings are errors
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
+	@echo "Site: $(CURDIR)/docs/_build/html/index.html"
 
 clean:
 	rm -rf $(VENV) results

@@ -39,7 +39,7 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         trajectory's point and parameters (``jax.vmap``), and must be traceable. A
         generator written with ``lieflow._backend.namespace`` and ``...`` indexing serves
         both.
-    y0s : array_like, (N, *point_shape)
+    y0s : array_like of shape ``(N, *point_shape)``
         Initial values (leading axis = trajectories). To share one initial value among
         ``N`` parameter sets, pass ``np.broadcast_to(y0, (N,) + y0.shape)``.
     t_span : (t0, t1)

@@ -44,7 +44,7 @@ class Solution(Ended):
     ----------
     t : (K,) array
         Times of the stored states (the steps, or ``t_eval``).
-    y : (K, *point_shape) array
+    y : array of shape ``(K, *point_shape)``
         States, time first.
     nfev : int
         Generator evaluations.
@@ -86,7 +86,7 @@ class EnsembleSolution(Ended):
     t : (K,) array
         Times of the stored states: every step (``save="all"``) or ``(t0, t_end)``
         (``save="final"``).
-    y : (K, N, *point_shape) array
+    y : array of shape ``(K, N, *point_shape)``
         States, time first, then trajectories.
     nfev : int
         Generator evaluations per trajectory.
