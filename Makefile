@@ -10,6 +10,10 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test,plot,jax,docs]"
+	@# tests/test_docs.py looks at the built site in headless Chromium: install it where we
+	@# may (root with apt-get); otherwise that test skips and says why
+	-@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 \
+	    && (apt-get update -qq && apt-get install -y -qq chromium) >/dev/null 2>&1; } || true
 	touch $(STAMP)
 
 test: $(STAMP)
