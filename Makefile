@@ -4,12 +4,16 @@ VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 
-.PHONY: test demo bench clean
+.PHONY: test demo bench docs clean
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,plot,jax]"
+	$(PY) -m pip install --quiet -e ".[test,plot,jax,docs]"
+	@# tests/test_docs.py looks at the built site in headless Chromium: install it where we
+	@# may (root with apt-get); otherwise that test skips and says why
+	-@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 \
+	    && (apt-get update -qq && apt-get install -y -qq chromium) >/dev/null 2>&1; } || true
 	touch $(STAMP)
 
 test: $(STAMP)
@@ -25,6 +29,11 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.adaptive
 	$(PY) -m benchmarks.compiled
 	$(PY) -m benchmarks.attitude
+
+# the documentation site (docs/_build/html/index.html); warnings are errors
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -b html docs docs/_build/html
+	@echo "Site: $(CURDIR)/docs/_build/html/index.html"
 
 clean:
 	rm -rf $(VENV) results
