@@ -36,4 +36,4 @@ docs: $(STAMP)
 	@echo "Site: $(CURDIR)/docs/_build/html/index.html"
 
 clean:
-	rm -rf $(VENV) results
+	rm -rf $(VENV) results docs/_build docs/auto_examples

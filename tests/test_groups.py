@@ -1,4 +1,4 @@
-"""One generic suite over every group of ``tests/group_list.py`` (DESIGN.md, testing policy).
+"""One generic suite over every group of ``tests/group_list.py`` (docs/design.md, testing policy).
 
 Algebra samples come in three regimes, near identity (components ~1e-6), generic
 (~0.5) and large (uniform in +-2.5), each shrunk where needed so that rotation angles
@@ -176,7 +176,7 @@ def test_exp_inverts_log(case, regime):
     G = case.group
     g = G.exp(algebra(case, regime))
     if regime == "hostile" and case.exact_pi:
-        # at exactly pi either of the two logs is accepted (DESIGN.md): test exp(log g) only
+        # at exactly pi either of the two logs is accepted (docs/design.md): test exp(log g) only
         g = np.concatenate([g, G.exp(np.pi * case.rotation[None])])
     if regime == "hostile" and case.max_angle > np.pi:
         # a log beyond pi (S^3): next to its end, where log(exp(u)) cannot be accurate (the

@@ -1,7 +1,7 @@
 """Convergence order of every method on curved, time- and state-dependent problems.
 
 The slope of log(error) against log(h), fitted over the three finest of a sequence of
-halvings of h, must lie within 0.3 of the stated order (DESIGN.md testing policy), or
+halvings of h, must lie within 0.3 of the stated order (docs/design.md, testing policy), or
 within the method's entry of :data:`convergence.ALLOWANCES`. A wrong stage order, a
 flipped commutator sign or a dexpinv truncated too short drops the slope by one or
 more, which this catches.
