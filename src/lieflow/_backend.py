@@ -29,6 +29,8 @@ def namespace(*arrays):
 
 def asarray(x, xp=None):
     """``x`` as a float array of namespace ``xp`` (float64 unless ``x`` is already floating)."""
+    if type(x) is np.ndarray and xp in (None, np) and x.dtype.kind == "f":
+        return x  # the common case, with no namespace lookup (it runs in every kernel call)
     xp = namespace(x) if xp is None else xp
     a = xp.asarray(x)
     if a.dtype.kind != "f":  # a cheap test: this runs in every kernel call

@@ -62,11 +62,13 @@ class DirectProduct(LieGroup):
         """``(..., dim)`` -> list of the factors' algebra vectors ``(..., dim_i)``."""
         v = asarray(v)
         o = self._dim_offsets
+        if v.ndim == 1:  # one vector (every unbatched step): plain slices
+            return [v[o[i]:o[i + 1]] for i in range(len(self.factors))]
         return [v[..., o[i]:o[i + 1]] for i in range(len(self.factors))]
 
     def join_vector(self, parts):
         """Inverse of :meth:`split_vector`: concatenate ``(..., dim_i)`` vectors."""
-        if all(type(p) is np.ndarray and p.ndim == 1 for p in parts):
+        if all([type(p) is np.ndarray and p.ndim == 1 for p in parts]):
             return np.concatenate(parts)  # one vector (every unbatched step): no broadcasting
         xp = namespace(*parts)
         parts = [asarray(p, xp) for p in parts]
@@ -213,6 +215,8 @@ def _offsets(sizes) -> list:
 
 def unflatten(x, offsets, shapes):
     """The slices ``x[..., o_i:o_{i+1}]`` reshaped to ``shapes[i]``."""
+    if x.ndim == 1 and all([len(s) == 1 for s in shapes]):  # one element of vector parts
+        return [x[offsets[i]:offsets[i + 1]] for i in range(len(shapes))]
     batch = x.shape[:-1]
     return [x[..., offsets[i]:offsets[i + 1]] if len(s) == 1 else  # already the shape
             x[..., offsets[i]:offsets[i + 1]].reshape(batch + tuple(s))
@@ -222,7 +226,7 @@ def unflatten(x, offsets, shapes):
 def flatten(parts, shapes):
     """Inverse of :func:`unflatten`: each part's trailing ``shapes[i]`` axes flattened,
     the parts broadcast and concatenated."""
-    if all(type(p) is np.ndarray and p.ndim == len(s) for p, s in zip(parts, shapes)):
+    if all([type(p) is np.ndarray and p.ndim == len(s) for p, s in zip(parts, shapes)]):
         return np.concatenate([p.ravel() for p in parts])  # one element: nothing to broadcast
     xp = namespace(*parts)
     parts = [asarray(p, xp) for p in parts]

@@ -131,17 +131,19 @@ class Euclidean(Rn):
     def vector_shape(self) -> tuple:
         return (self.dim,)
 
+    # the algebra element, the point and its log are the vector itself: returned as it is
+    # (lieflow never writes into arrays, so no copy is needed)
     def hat(self, v):
-        return asarray(v) + 0.0  # the algebra element is the vector
+        return asarray(v)
 
     def vee(self, x):
-        return asarray(x) + 0.0
+        return asarray(x)
 
     def exp(self, v):
-        return asarray(v) + 0.0
+        return asarray(v)
 
     def log(self, x):
-        return asarray(x) + 0.0
+        return asarray(x)
 
     def matrix(self, x):
         x = asarray(x)
