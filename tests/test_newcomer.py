@@ -175,3 +175,36 @@ def test_cli_closed_pipe_ends_quietly():
     finally:
         os.close(write)
     assert out.returncode == 0 and out.stderr == ""
+
+
+#: A Python start-up hook that makes matplotlib and JAX unimportable: the core install
+#: (``pip install .``, no extras) as far as the command line can tell.
+NO_EXTRAS = '''
+import sys
+class _NoExtras:
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in ("matplotlib", "jax", "jaxlib"):
+            raise ModuleNotFoundError(f"No module named {name!r}")
+        return None
+sys.meta_path.insert(0, _NoExtras())
+'''
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("argv, status", [
+    (["--version"], 0), (["methods"], 0), (["figure1", "--quick"], 2),
+    (["convergence", "pendulum"], 2), (["simulate", "pendulum", "--t1", "1"], 0),
+    (["simulate", "pendulum", "--t1", "1", "--plot", "p.png"], 2),
+    (["simulate", "spacecraft", "--t1", "1"], 0), (["simulate", "multirotor", "--t1", "1"], 0),
+])
+def test_every_subcommand_without_the_extras(argv, status, tmp_path):
+    (tmp_path / "sitecustomize.py").write_text(NO_EXTRAS)
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path),
+                                                       os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-m", "lieflow", *argv], capture_output=True,
+                         text=True, timeout=300, env=env, cwd=tmp_path)
+    assert out.returncode == status, out.stderr[-2000:]
+    assert "Traceback" not in out.stderr
+    if status == 2:  # one line that names the extra, and nothing computed or written
+        assert out.stderr.count("\n") == 1 and 'pip install "lieflow[plot]"' in out.stderr
+        assert out.stdout == "" and not any(tmp_path.glob("*.png"))
