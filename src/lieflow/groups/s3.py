@@ -231,12 +231,7 @@ class _S3(RotationAlgebra):
         normalise)."""
         from scipy.spatial.transform import Rotation
 
-        q = np.asarray(q, dtype=float)
-        if q.ndim not in (1, 2):
-            raise ValueError(f"to_scipy takes one quaternion (4,) or a batch (N, 4); got shape "
-                             f"{q.shape}")
-        self.check(q)
-        return Rotation.from_quat(q)
+        return Rotation.from_quat(self.scipy_input(q, "one quaternion (4,) or a batch (N, 4)"))
 
 
 #: The unit quaternions (module-level singleton); ``UnitQuaternion`` is the same group.

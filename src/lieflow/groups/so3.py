@@ -112,6 +112,17 @@ class RotationAlgebra(LieGroup):
         u, v = components(u, xp), components(v, xp)
         return assemble(rodrigues_components(u, v, -0.5, coef.half_cot(dot_components(u, u))), xp)
 
+    def scipy_input(self, x, what: str):
+        """``x`` as a float array of one element or a batch of them (``what`` names the
+        shapes), checked for membership: what ``to_scipy`` hands to SciPy, which would
+        silently normalise a point off the group."""
+        x = np.asarray(x, dtype=float)
+        k = len(self.point_shape)
+        if x.ndim not in (k, k + 1):
+            raise ValueError(f"to_scipy takes {what}; got shape {x.shape}")
+        self.check(x)
+        return x
+
 
 class _SO3(RotationAlgebra):
     """The rotation group SO(3), ``dim = 3``, ``n = 3``.
@@ -208,12 +219,7 @@ class _SO3(RotationAlgebra):
         orthogonalise a matrix that does not)."""
         from scipy.spatial.transform import Rotation
 
-        R = np.asarray(R, dtype=float)
-        if R.ndim not in (2, 3):
-            raise ValueError(f"to_scipy takes one (3, 3) rotation or a batch (N, 3, 3); "
-                             f"got shape {R.shape}")
-        self.check(R)
-        return Rotation.from_matrix(R)
+        return Rotation.from_matrix(self.scipy_input(R, "one (3, 3) rotation or a batch (N, 3, 3)"))
 
 
 def scipy_rotation(rotation):
