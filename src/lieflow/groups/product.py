@@ -50,6 +50,9 @@ class DirectProduct(LieGroup):
             self._n_offsets = [int(k) for k in np.cumsum([0] + [G.n for G in factors])]
         else:
             self._n_offsets = _offsets(math.prod(G.point_shape) for G in factors)
+            self._point_shapes = [G.point_shape for G in factors]
+            # every factor's points are vectors: one element splits into plain slices
+            self._vector_parts = all(len(s) == 1 for s in self._point_shapes)
             hats = [np.shape(G.hat(np.zeros(G.dim))) for G in factors]
             self._hat_shapes, self._hat_offsets = hats, _offsets(math.prod(h) for h in hats)
 
@@ -81,14 +84,16 @@ class DirectProduct(LieGroup):
         g = asarray(g)
         o = self._n_offsets
         if not self.matrix_points:
-            return unflatten(g, o, [G.point_shape for G in self.factors])
+            if self._vector_parts and g.ndim == 1:  # one element (every unbatched step)
+                return [g[o[i]:o[i + 1]] for i in range(len(self.factors))]
+            return unflatten(g, o, self._point_shapes)
         return [g[..., o[i]:o[i + 1], o[i]:o[i + 1]] for i in range(len(self.factors))]
 
     def join(self, blocks):
         """Inverse of :meth:`split`: the block-diagonal matrix ``diag(g_1, g_2, ...)``, or
         the concatenation of the flattened factor elements."""
         if not self.matrix_points:
-            return flatten(blocks, [G.point_shape for G in self.factors])
+            return flatten(blocks, self._point_shapes)
         return self._diagonal(blocks)
 
     def _diagonal(self, blocks):
