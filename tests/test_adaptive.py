@@ -8,8 +8,12 @@ import lieflow as lf
 from lieflow.examples import example23, pendulum
 
 from convergence import log_slope
+from lieflow.methods import METHODS
 
 ADAPTIVE = ["rkmk45", "rkmk23", "rkmk87", "cf43"]
+#: every method with a continuous extension: the embedded pairs' own, and the cubic
+#: Hermite extension of the fixed-step methods (all but the extrinsic rk4)
+DENSE = sorted(name for name, m in METHODS.items() if m.dense_order is not None)
 ACTION = example23.ACTION
 
 
@@ -57,7 +61,11 @@ def single_step_interpolation_error(method, h, theta=0.5):
     return np.linalg.norm(sol.sol(theta * h) - ref)
 
 
-@pytest.mark.parametrize("method", ADAPTIVE)
+def test_every_intrinsic_method_has_a_continuous_extension():
+    assert set(METHODS) - set(DENSE) == {"rk4"}
+
+
+@pytest.mark.parametrize("method", DENSE)
 def test_interpolation_error_has_the_order_of_the_continuous_extension(method):
     q = lf.get_method(method).dense_order
     # steps where h |xi| (|xi| ~ 5 here) is small enough to be asymptotic, and the
@@ -175,8 +183,8 @@ def test_nan_generator_in_adaptive_solve_keeps_accepted_steps():
 def test_bad_adaptive_input():
     with pytest.raises(ValueError, match="no error estimate"):
         lf.solve(pendulum.unit_speed, pendulum.S0, (0, 1), method="rkmk4", action=pendulum.ACTION)
-    with pytest.raises(ValueError, match="continuous extension"):
-        lf.solve(pendulum.unit_speed, pendulum.S0, (0, 1), h=0.1, method="rkmk4",
+    with pytest.raises(ValueError, match="continuous extension"):  # rk4: extrinsic, none
+        lf.solve(pendulum.unit_speed, pendulum.S0, (0, 1), h=0.1, method="rk4",
                  action=pendulum.ACTION, dense_output=True)
     with pytest.raises(ValueError, match="rtol"):
         lf.solve(pendulum.unit_speed, pendulum.S0, (0, 1), method="rkmk45", action=pendulum.ACTION, rtol=0)
@@ -186,3 +194,25 @@ def test_bad_adaptive_input():
     with pytest.raises(ValueError, match="sorted"):
         lf.solve(pendulum.unit_speed, pendulum.S0, (0, 1), method="rkmk45", action=pendulum.ACTION,
                  t_eval=[0.5, 0.2])
+
+
+@pytest.mark.parametrize("method", ["rkmk4", "rkmk4_opt", "cf4", "cg3", "rkmk6"])
+def test_fixed_steps_have_dense_output_events_and_t_eval(method):
+    # fixed steps, as SciPy users expect: points on SO(3) between the steps, event times
+    # to the interpolant's accuracy, one extra generator evaluation per step for it
+    stop = lambda t, y: y[0, 0] - 0.6  # noqa: E731
+    t_eval = np.linspace(0.0, 2.0, 9)
+    sol = lf.solve(example23.generator, example23.Y0, (0.0, 2.0), h=0.01, method=method,
+                   action=ACTION, dense_output=True, events=stop, t_eval=t_eval)
+    ref = lf.solve(example23.generator, example23.Y0, (0.0, 2.0), method="rkmk87", rtol=1e-12,
+                   atol=1e-12, action=ACTION, dense_output=True, events=stop)
+    assert sol.success and np.array_equal(sol.t, t_eval)
+    m = lf.get_method(method)
+    assert sol.nfev == 200 * m.fevals + 200  # the steps, then one evaluation per interpolant
+    inside = sol.sol(np.linspace(0.003, 1.997, 50))
+    defect = np.abs(np.swapaxes(inside, -1, -2) @ inside - np.eye(3)).max()
+    assert defect < 1e-14  # on the manifold to round-off
+    assert len(sol.t_events[0]) == len(ref.t_events[0]) >= 1
+    # the global error of a 4th-order method at h = 0.01 here is ~1e-7 (3rd order: 1e-5)
+    tol = 2e-5 if m.order < 4 else 1e-6
+    np.testing.assert_allclose(sol.t_events[0], ref.t_events[0], rtol=0, atol=tol)

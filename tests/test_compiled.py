@@ -240,7 +240,8 @@ def test_bad_input():
     with pytest.raises(ValueError, match="error estimate"):
         solve_jax(ex23_jax, np.eye(3), (0, 1), action=action)
     with pytest.raises(ValueError, match="continuous extension"):
-        solve_jax(ex23_jax, np.eye(3), (0, 1), h=0.1, action=action, t_eval=[0.5])
+        solve_jax(ex23_jax, np.eye(3), (0, 1), h=0.1, method="rk4", action=action,
+                  t_eval=[0.5])
     with pytest.raises(ValueError, match="t_eval must lie within"):
         solve_jax(ex23_jax, np.eye(3), (0, 1), method="rkmk45", action=action,
                            t_eval=[2.0])
@@ -613,3 +614,21 @@ def test_adaptive_loop_compiles_once_across_buffer_refills():
                         action=example23.ACTION, rtol=tol, atol=tol, buffer=16)
         assert sol.success and sol.n_steps > 3 * 16  # several refills
     assert advance._cache_size() == 1
+
+
+@pytest.mark.parametrize("method", ["rkmk4", "cf4", "cg3", "rkmk4_opt"])
+def test_fixed_step_dense_output_and_events_agree_with_numpy(method):
+    # the fixed-step methods' Hermite extensions: the compiled scan keeps each step's data
+    # and the NumPy recorder builds the same interpolants from it
+    gen_np, gen_jax, y0, action, t1 = CASES["example23"]
+    t_eval = np.linspace(0.0, t1, 7)
+    crossing = _event(lambda t, y: y[0, 0] - 0.6)
+    kw = dict(method=method, action=action, h=t1 / 40, t_eval=t_eval, dense_output=True,
+              events=crossing)
+    ref = lf.solve(gen_np, y0, (0.0, t1), **kw)
+    sol = solve_jax(gen_jax, y0, (0.0, t1), **kw)
+    assert sol.success and ref.success and sol.nfev == ref.nfev
+    np.testing.assert_allclose(np.asarray(sol.y), ref.y, rtol=0, atol=1e-13)  # round-off
+    ts = np.linspace(0.0, t1, 29)
+    np.testing.assert_allclose(sol.sol(ts), ref.sol(ts), rtol=0, atol=1e-13)
+    np.testing.assert_allclose(sol.t_events[0], ref.t_events[0], rtol=0, atol=1e-12)

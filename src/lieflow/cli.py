@@ -33,7 +33,8 @@ from .plotting import PLOT_EXTRA, MissingDependency, require
 TABLE_COLUMNS = (("method", "name"), ("order", "order"), ("stages", "stages"),
                  ("f evals", "fevals"), ("exponentials", "exponentials"),
                  ("commutators", "commutators"), ("dexpinv", "dexpinv"),
-                 ("on the manifold", "intrinsic"), ("actions", "actions"))
+                 ("dense order", "dense_order"), ("on the manifold", "intrinsic"),
+                 ("actions", "actions"))
 
 
 class _Parser(argparse.ArgumentParser):

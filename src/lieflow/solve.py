@@ -70,7 +70,10 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
         Adaptive steps: failure (``success=False``) after this many attempted steps
         (default 10^6).
     dense_output : bool
-        Attach ``sol.sol``, the continuous extension mapped through the action.
+        Attach ``sol.sol``, the continuous extension mapped through the action: an
+        embedded pair's own, or, at fixed steps, the cubic Hermite extension of
+        :class:`~lieflow.methods.base.HermiteDense` (one more generator evaluation per
+        step; every method but the extrinsic ``rk4``).
     t_eval : array_like, optional
         Return the solution at exactly these times (within the span, sorted in the
         direction of integration), interpolated on the manifold.

@@ -229,6 +229,55 @@ class Method:
         return f"<{type(self).__name__} {self.name!r}, order {self.order}>"
 
 
+def hermite_interpolant(system, u1, du0, du1):
+    """Cubic Hermite ``u(theta)`` with ``u(0) = 0``, ``u(1) = u1`` and end slopes
+    ``du0``, ``du1`` (derivatives in theta, i.e. ``h u'``)."""
+
+    def u(theta):
+        theta = np.asarray(theta, dtype=float)[..., None]
+        h01 = theta**2 * (3 - 2 * theta)
+        h10 = theta * (1 - theta) ** 2
+        h11 = theta**2 * (theta - 1)
+        return h01 * u1 + h10 * du0 + h11 * du1
+
+    return u
+
+
+def increment(system, factors, F, h):
+    """The group element that ``exp(h sum_j factors[0]_j F_j)``, then the next row's, ...
+    apply to a point (the first row's factor acts first): ``g`` with ``y1 = g y0`` for a
+    left action, ``y0 g`` for a right one."""
+    G = system.group
+    g = G.identity()
+    for row in factors:
+        e = system.coordinates.map(G, h * linear_combination(row, F, nonzero(row)))
+        g = G.compose(e, g) if system.action.multiplies == "left" else G.compose(g, e)
+    return g
+
+
+class HermiteDense:
+    """A continuous extension for a fixed-step method: the cubic Hermite ``u(theta)`` in
+    the algebra with ``u(0) = 0``, ``u(1) = u1`` (the step's algebra increment,
+    ``move(u1, y0) = y1``) and the end slopes ``h xi(t0, y0)`` and
+    ``h dexpinv_{u1}(xi(t1, y1))``, mapped through the action, so every interpolated point
+    lies on the manifold. Its order is 3 (the local interpolation error is O(h^4)), or the
+    method's own order when that is lower. Building it costs one generator evaluation, at
+    the step's end (counted in ``nfev``). A method supplies :meth:`increment_data` from
+    its step's ``data``."""
+
+    def dense_order_for(self, order: int) -> int:
+        return min(3, order)
+
+    def interpolant(self, system, t, y, h, data):
+        u1, f0 = self.increment_data(system, h, data)
+        f1 = system.f(t + h, system.move(u1, y))
+        return hermite_interpolant(system, u1, h * f0, h * system.dinv(u1, f1))
+
+    def increment_data(self, system, h, data):
+        """``(u1, f0)``: the step's algebra increment and the generator at its start."""
+        return data["u1"], data["f0"]
+
+
 def linear_combination(coefficients, vectors, indices):
     """``sum_j coefficients[j] vectors[j]`` over ``indices``, the non-zero entries.
 

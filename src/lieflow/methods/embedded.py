@@ -21,7 +21,7 @@ import numpy as np
 from scipy.integrate import DOP853, RK23, RK45
 
 from .._backend import namespace
-from .base import Method, StepResult, linear_combination, nonzero
+from .base import Method, StepResult, hermite_interpolant, increment, linear_combination, nonzero
 from .frozen import CommutatorFree
 from .rkmk import RKMK
 from .tableau import ButcherTableau, check_order_conditions
@@ -202,20 +202,11 @@ class EmbeddedCommutatorFree(Method):
         # the partner's stage point and its two factors; plus two logs (g and the error)
         self.exponentials = cf4.exponentials + 3
 
-    def _increment(self, system, factors, F, h):
-        """The group element that the product of exponentials applies to a point."""
-        G = system.group
-        g = G.identity()
-        for row in factors:
-            e = system.coordinates.map(G, h * linear_combination(row, F, nonzero(row)))
-            g = G.compose(e, g) if system.action.multiplies == "left" else G.compose(g, e)
-        return g
-
     def step(self, system, t, y, h, f0=None):
         F = self.cf4.stages_of(system, t, y, h, f0)
         F3bar = system.f(t + 0.75 * h, system.move((0.75 * h) * F[1], y))
-        g = self._increment(system, self.cf4.final_factors, F, h)
-        g_hat = self._increment(system, self.partner.final_factors, [F[0], F[1], F3bar], h)
+        g = increment(system, self.cf4.final_factors, F, h)
+        g_hat = increment(system, self.partner.final_factors, [F[0], F[1], F3bar], h)
         y_new = system.action.act(g, y, system.kind)
         G = system.group
         e = G.log(G.compose(G.inverse(g_hat), g))
@@ -229,20 +220,6 @@ class EmbeddedCommutatorFree(Method):
     def interpolant(self, system, t, y, h, data):
         return hermite_interpolant(system, data["u1"], h * data["f0"],
                                    h * system.dinv(data["u1"], data["f_new"]))
-
-
-def hermite_interpolant(system, u1, du0, du1):
-    """Cubic Hermite ``u(theta)`` with ``u(0) = 0``, ``u(1) = u1`` and end slopes
-    ``du0``, ``du1`` (derivatives in theta, i.e. ``h u'``)."""
-
-    def u(theta):
-        theta = np.asarray(theta, dtype=float)[..., None]
-        h01 = theta**2 * (3 - 2 * theta)
-        h10 = theta * (1 - theta) ** 2
-        h11 = theta**2 * (theta - 1)
-        return h01 * u1 + h10 * du0 + h11 * du1
-
-    return u
 
 
 def embedded_methods(cf4: CommutatorFree) -> list:

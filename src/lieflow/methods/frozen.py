@@ -19,11 +19,11 @@ from fractions import Fraction
 
 import numpy as np
 
-from .base import Method, StepResult, linear_combination, nonzero
+from .base import HermiteDense, Method, StepResult, increment, linear_combination, nonzero
 from .tableau import ButcherTableau, check_order_conditions
 
 
-class CrouchGrossman(Method):
+class CrouchGrossman(HermiteDense, Method):
     """Crouch-Grossman method from a tableau: ``Y_i = prod_{j<i} exp(h a_ij F_j) y0``.
 
     The coefficients must satisfy the classical conditions (checked by the tableau)
@@ -41,6 +41,9 @@ class CrouchGrossman(Method):
         self.fevals = self.stages
         self.exponentials = sum(len(r) for r in self._rows) + len(self._weights)
         self.commutators = 0
+        self.dense_order = self.dense_order_for(self.order)
+        # y1 as a product of exponentials, one weight each (for the dense output's log)
+        self._final_rows = [np.eye(self.stages)[j] * self.tableau.b[j] for j in self._weights]
 
     def _compose(self, system, coefficients, indices, F, y, h):
         for j in indices:
@@ -52,10 +55,16 @@ class CrouchGrossman(Method):
         F = [system.first(t, y, f0)]
         for i, row in enumerate(self._rows[1:], start=1):
             F.append(system.f(t + c[i] * h, self._compose(system, a[i], row, F, y, h)))
-        return StepResult(self._compose(system, self.tableau.b, self._weights, F, y, h))
+        return StepResult(self._compose(system, self.tableau.b, self._weights, F, y, h),
+                          data={"F": F})
+
+    def increment_data(self, system, h, data):
+        """``u1 = log`` of the step's product of exponentials (the dense output's end)."""
+        G = system.group
+        return G.log(increment(system, self._final_rows, data["F"], h)), data["F"][0]
 
 
-class CommutatorFree(Method):
+class CommutatorFree(HermiteDense, Method):
     """Commutator-free Lie group method.
 
     Parameters
@@ -94,6 +103,7 @@ class CommutatorFree(Method):
         self.exponentials = sum(len(f) - (1 if self.reuse[i] is not None else 0)
                                 for i, f in enumerate(self.stage_factors)) + len(self.final_factors)
         self.commutators = 0
+        self.dense_order = self.dense_order_for(order)
 
     def _prefix_stage(self, i):
         prefix = self.stage_factors[i][:-1]
@@ -124,4 +134,9 @@ class CommutatorFree(Method):
 
     def step(self, system, t, y, h, f0=None):
         F = self.stages_of(system, t, y, h, f0)
-        return StepResult(self.apply(system, self.final_factors, F, y, h))
+        return StepResult(self.apply(system, self.final_factors, F, y, h), data={"F": F})
+
+    def increment_data(self, system, h, data):
+        """``u1 = log`` of the step's product of exponentials (the dense output's end)."""
+        G = system.group
+        return G.log(increment(system, self.final_factors, data["F"], h)), data["F"][0]

@@ -14,14 +14,16 @@ series the method truncates it at ``ad^(p-2)``, which keeps order ``p``
 
 from __future__ import annotations
 
-from .base import Method, StepResult, linear_combination, nonzero
+from .base import HermiteDense, Method, StepResult, linear_combination, nonzero
 from .tableau import ButcherTableau
 
 
-class RKMK(Method):
+class RKMK(HermiteDense, Method):
     """RKMK method from an explicit :class:`ButcherTableau`; order = the tableau's.
 
-    Accepts every action and both exponential and Cayley coordinates.
+    Accepts every action and both exponential and Cayley coordinates. Dense output: the
+    cubic Hermite extension of :class:`~lieflow.methods.base.HermiteDense` on the step's
+    algebra increment ``V`` (order ``min(3, order)``).
     """
 
     exp_only = False
@@ -40,6 +42,7 @@ class RKMK(Method):
         self.exponentials = moved + 1
         self.commutators = 0
         self.dexpinvs = moved  # one (closed-form or truncated-series) dexpinv per moved stage
+        self.dense_order = self.dense_order_for(self.order)
 
     def describe(self):
         return dict(super().describe(), dexpinv=self.dexpinvs)
@@ -72,10 +75,10 @@ class RKMK(Method):
     def step(self, system, t, y, h, f0=None):
         K = self.stage_derivatives(system, t, y, h, f0)[0]
         V = h * linear_combination(self.tableau.b, K, self._weights)
-        return StepResult(system.move(V, y))
+        return StepResult(system.move(V, y), data={"u1": V, "f0": K[0]})
 
 
-class RKMK4Optimised(Method):
+class RKMK4Optimised(HermiteDense, Method):
     """Munthe-Kaas and Owren's RKMK4 with two commutators per step.
 
     ``F_i = h xi(...)``; with ``s`` the action's bracket sign (``-1`` for
@@ -90,6 +93,7 @@ class RKMK4Optimised(Method):
 
     name = "rkmk4_opt"
     order, stages, fevals, exponentials, commutators = 4, 4, 4, 4, 2
+    dense_order = 3  # HermiteDense on V
 
     def step(self, system, t, y, h, f0=None):
         s = system.bracket_sign
@@ -98,4 +102,4 @@ class RKMK4Optimised(Method):
         F3 = h * system.f(t + h / 2, system.move(F2 / 2 + (s / 8) * system.bracket(F1, F2), y))
         F4 = h * system.f(t + h, system.move(F3, y))
         V = (F1 + 2 * F2 + 2 * F3 + F4) / 6 + (s / 12) * system.bracket(F1, F4)
-        return StepResult(system.move(V, y))
+        return StepResult(system.move(V, y), data={"u1": V, "f0": F1 / h})
