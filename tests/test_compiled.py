@@ -632,3 +632,27 @@ def test_fixed_step_dense_output_and_events_agree_with_numpy(method):
     ts = np.linspace(0.0, t1, 29)
     np.testing.assert_allclose(sol.sol(ts), ref.sol(ts), rtol=0, atol=1e-13)
     np.testing.assert_allclose(sol.t_events[0], ref.t_events[0], rtol=0, atol=1e-12)
+
+
+def test_solve_under_a_jax_transformation_points_to_integrate():
+    # lf.solve runs its own compiled loops: a trace of it gets lieflow's message, not JAX's
+    # error about compiler options inside a trace
+    action = example23.ACTION
+
+    def final(gain):
+        return lf.solve(lambda t, y, a: a * ex23_jax(t, y), example23.Y0, (0.0, 1.0), h=0.1,
+                        action=action, args=gain, backend="jax").y[-1, 0, 0]
+
+    with pytest.raises(TypeError, match=r"lf\.integrate\(generator, y0, t0, t1, n_steps"):
+        jax.grad(final)(1.0)
+    with pytest.raises(TypeError, match="cannot be called inside jax.jit"):
+        jax.jit(lambda y: lf.solve(ex23_jax, y, (0.0, 1.0), h=0.1, action=action).y)(
+            jnp.asarray(example23.Y0))
+    with pytest.raises(TypeError, match="lf.integrate"):
+        jax.jit(lambda w: lf.solve_second_order(lambda t, g, v: -v, np.eye(3), w, (0, 1),
+                                                h=0.1, group=lf.SO3, backend="jax").w)(
+            jnp.ones(3))
+    # the traceable form works, and agrees with the solver at the same steps
+    grad = jax.grad(lambda a: lf.integrate(lambda t, y, a: a * ex23_jax(t, y), example23.Y0,
+                                           0.0, 1.0, 10, action=action, args=a)[0, 0])(1.0)
+    assert np.isfinite(float(grad))

@@ -21,7 +21,7 @@ from .outcomes import Outcome
 from .problem import bind
 from .result import EnsembleSolution
 from .groups.base import default_tol
-from .validation import check_callable, check_span, resolve_backend
+from .validation import check_callable, check_not_traced, check_span, resolve_backend
 
 
 def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
@@ -89,6 +89,7 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         ``y.shape == (len(t), N) + point_shape``; NumPy arrays, or JAX arrays on the JAX
         backend. ``nfev`` counts evaluations per trajectory.
     """
+    check_not_traced(y0s, t_span, h, args)
     backend = resolve_backend(backend, y0s)
     if save not in ("all", "final"):
         raise ValueError(f"save must be 'all' or 'final'; got {save!r}")

@@ -49,7 +49,7 @@ from .methods import GeneratorError
 from .outcomes import Outcome
 from .result import Solution
 from .solve import solve
-from .validation import check_callable, event_list, resolve_backend
+from .validation import check_callable, check_not_traced, event_list, resolve_backend
 
 FORMULATIONS = ("semidirect", "direct")
 #: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on as
@@ -361,6 +361,7 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     if unknown:
         raise TypeError(f"solve_second_order got unexpected options {unknown}; it passes on "
                         f"{sorted(SOLVE_OPTIONS | {'dense_output', 'events'})} to lieflow.solve")
+    check_not_traced(g0, w0, t_span, h)
     backend = resolve_backend(backend, g0, w0)
     bundle = tangent_bundle(group, trivialisation(rates, side), formulation)
     generator = bundle.traceable_generator(accel) if backend == "jax" else bundle.generator(accel)

@@ -8,6 +8,7 @@ do. Nothing here integrates.
 from __future__ import annotations
 
 import math
+import sys
 
 import numpy as np
 
@@ -21,6 +22,23 @@ BACKENDS = ("numpy", "jax")
 def is_jax_array(x) -> bool:
     """True for a JAX array or tracer, without importing JAX."""
     return type(x).__module__.startswith("jax")
+
+
+def check_not_traced(*values):
+    """A ``TypeError`` pointing to :func:`lieflow.integrate` when any of ``values`` (or a
+    leaf of a pytree among them) is a JAX tracer: the solvers run their own compiled loops
+    and return results on the host, so ``jax.jit``, ``jax.grad`` and ``jax.vmap`` cannot
+    trace them (JAX's own error would speak of compiler options)."""
+    jax = sys.modules.get("jax")
+    if jax is None:  # no JAX imported: nothing can be a tracer
+        return
+    for leaf in jax.tree_util.tree_leaves(values):
+        if isinstance(leaf, jax.core.Tracer):
+            raise TypeError(
+                "lf.solve, lf.solve_second_order and lf.solve_ensemble run their own compiled "
+                "loops and cannot be called inside jax.jit, jax.grad or jax.vmap: for a "
+                "traceable, differentiable solve use lf.integrate(generator, y0, t0, t1, "
+                "n_steps, method=..., action=..., args=...), which returns the final state")
 
 
 def resolve_backend(backend, *arrays) -> str:
