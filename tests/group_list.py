@@ -21,7 +21,7 @@ import numpy as np
 from lieflow.groups.base import LieGroup
 from lieflow.groups.matrix import GL, SL, SO, MatrixGroup
 from lieflow.groups.product import DirectProduct
-from lieflow.groups.rn import Rn
+from lieflow.groups.rn import Euclidean, Rn
 from lieflow.groups.s3 import S3
 from lieflow.groups.se2 import SE2
 from lieflow.groups.se3 import SE3
@@ -93,6 +93,15 @@ def scale(factor):
     return perturb
 
 
+def scale_leading(k, factor):
+    """The perturbation scaling the first ``k`` entries of a vector-stored element (the
+    quaternion of a product with S^3: ``| |q| - 1 | = factor - 1``)."""
+    def perturb(g):
+        return np.concatenate([factor * g[..., :k], g[..., k:]], axis=-1)
+
+    return perturb
+
+
 def bump(row, col, amount=0.1):
     """The perturbation ``g -> g + amount E_{row,col}``."""
     def perturb(g):
@@ -136,6 +145,13 @@ GROUPS = [
               True, bump(4, 0), "||lower-left block|| = 0.1"),
     GroupCase(SemidirectProduct(SO2, "left"), np.array([1.0, 0.7]), True, bump(2, 0),
               "||lower-left block|| = 0.1"),
+    # products of a group stored as vectors: (q, w) concatenated, Table I's products
+    GroupCase(DirectProduct(S3, Euclidean(3)), np.concatenate([_AXIS, [0.2, 0.1, -0.3]]), True,
+              scale_leading(4, 1.1), "factor 0 (S3): | |q| - 1 | = 0.1", max_angle=2.0 * np.pi),
+    GroupCase(SemidirectProduct(S3, "left"), np.concatenate([_AXIS, [0.4, -0.3, 0.8]]), True,
+              scale_leading(4, 1.1), "G: | |q| - 1 | = 0.1", max_angle=2.0 * np.pi),
+    GroupCase(SemidirectProduct(S3, "right"), np.concatenate([_AXIS, [0.4, -0.3, 0.8]]), True,
+              scale_leading(4, 1.1), "G: | |q| - 1 | = 0.1", max_angle=2.0 * np.pi),
     # a non-compact base group whose dexp/dexpinv are the generic series
     GroupCase(SemidirectProduct(GL(2), "right"), None, False, bump(2, 0),
               "||lower-left block|| = 0.1"),

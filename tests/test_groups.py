@@ -378,6 +378,25 @@ def test_check(case):
 
 
 @CASES
+def test_velocities_are_derivatives_of_the_products(case):
+    # right_velocity(g, xi) = d/de g exp(e xi), left_velocity(xi, g) = d/de exp(e xi) g at 0:
+    # what the actions and error norms use, for every storage (matrices, quaternions,
+    # concatenations); 4-point central differences, error O(e^4) + round-off / e ~ 1e-10
+    G = case.group
+    g = G.exp(algebra(case, "generic"))
+    xi = directions(case, len(g))
+    e = 1e-3
+
+    def derivative(f):
+        return (8 * (f(e) - f(-e)) - (f(2 * e) - f(-2 * e))) / (12 * e)
+
+    right = derivative(lambda s: G.compose(g, G.exp(s * xi)))
+    left = derivative(lambda s: G.compose(G.exp(s * xi), g))
+    assert_close(G.right_velocity(g, xi), right, 1e-9)
+    assert_close(G.left_velocity(xi, g), left, 1e-9)
+
+
+@CASES
 def test_project(case):
     # members are fixed points (to round-off: the polar factor of an exact rotation is
     # itself to a few ulps); a point off the group by the case's known defect comes back

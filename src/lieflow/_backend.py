@@ -10,6 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 
+def is_jax_array(x) -> bool:
+    """True for a JAX array or tracer, without importing JAX."""
+    return type(x).__module__.startswith("jax")
+
+
 def namespace(*arrays):
     """Return ``jax.numpy`` if any argument is a JAX array, else ``numpy``.
 
@@ -20,7 +25,7 @@ def namespace(*arrays):
         t = type(a)
         if t is np.ndarray or t is float:  # the common case, decided without a string test
             continue
-        if t.__module__.startswith("jax"):
+        if is_jax_array(a):
             import jax.numpy as jnp
 
             return jnp

@@ -60,13 +60,15 @@ class StepControl:
     max_steps: int = 1_000_000
 
     @classmethod
-    def checked(cls, rtol=1e-6, atol=1e-9, first_step=None, max_step=math.inf,
-                max_steps=1_000_000) -> "StepControl":
-        """The options after checking each (positive numbers; ``max_steps`` a positive int)."""
-        return cls(rtol=check_positive(rtol, "rtol"), atol=check_positive(atol, "atol"),
-                   first_step=None if first_step is None else check_step(first_step, "first_step"),
-                   max_step=check_positive(max_step, "max_step"),
-                   max_steps=check_count(max_steps, "max_steps"))
+    def checked(cls, **given) -> "StepControl":
+        """The options ``given`` (the others at their defaults), each checked: positive
+        numbers, ``max_steps`` a positive int."""
+        c = cls(**given)
+        return cls(rtol=check_positive(c.rtol, "rtol"), atol=check_positive(c.atol, "atol"),
+                   first_step=None if c.first_step is None else check_step(c.first_step,
+                                                                           "first_step"),
+                   max_step=check_positive(c.max_step, "max_step"),
+                   max_steps=check_count(c.max_steps, "max_steps"))
 
 
 class _ScalarOps:

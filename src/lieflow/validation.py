@@ -12,16 +12,12 @@ import sys
 
 import numpy as np
 
+from ._backend import is_jax_array
 from .actions import Action, as_action
 
 #: The backends of :func:`lieflow.solve`, :func:`lieflow.solve_second_order` and
 #: :func:`lieflow.solve_ensemble`.
 BACKENDS = ("numpy", "jax")
-
-
-def is_jax_array(x) -> bool:
-    """True for a JAX array or tracer, without importing JAX."""
-    return type(x).__module__.startswith("jax")
 
 
 def check_not_traced(*values):

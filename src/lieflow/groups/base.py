@@ -224,11 +224,13 @@ class LieGroup:
         return self.vee(g @ self.hat(v) @ self.inverse(g))
 
     def Ad_matrix(self, g):
-        """Matrix of ``Ad_g`` in the algebra basis, ``(..., n, n) -> (..., dim, dim)``."""
+        """Matrix of ``Ad_g`` in the algebra basis, ``(..., *point_shape) -> (..., dim, dim)``."""
         xp = namespace(g)
+        g = asarray(g, xp)
         eye = xp.eye(self.dim)
-        cols = self.Ad(g[..., None, :, :], eye)  # (..., dim(col), dim)
-        return xp.swapaxes(cols, -1, -2)
+        # one axis for the basis vectors, in front of the element's own axes
+        cols = self.Ad(xp.expand_dims(g, g.ndim - len(self.point_shape)), eye)
+        return xp.swapaxes(cols, -1, -2)  # (..., dim, dim(col))
 
     def ad(self, u):
         """Matrix of ``ad_u = [u, .]``, ``(..., dim) -> (..., dim, dim)``."""

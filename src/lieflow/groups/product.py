@@ -193,11 +193,12 @@ class DirectProduct(LieGroup):
         return self.join_vector([G.Ad(x, p) for G, x, p in zip(self.factors, self.split(g),
                                                              self.split_vector(v))])
 
+    # the (dim, dim) matrices of Ad and ad are block diagonal however points are stored
     def Ad_matrix(self, g):
-        return self.join([G.Ad_matrix(x) for G, x in zip(self.factors, self.split(g))])
+        return self._diagonal([G.Ad_matrix(x) for G, x in zip(self.factors, self.split(g))])
 
     def ad(self, u):
-        return self.join([G.ad(p) for G, p in zip(self.factors, self.split_vector(u))])
+        return self._diagonal([G.ad(p) for G, p in zip(self.factors, self.split_vector(u))])
 
     def bracket(self, a, b):
         return self.join_vector([G.bracket(x, y) for G, x, y in zip(

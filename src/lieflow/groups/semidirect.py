@@ -163,22 +163,17 @@ class SemidirectProduct(LieGroup):
     # --- required -----------------------------------------------------------------
     def hat(self, x):
         v, u = self.split_vector(x)
-        if not self.matrix_points:  # the pair of G's algebra elements, concatenated
-            return flatten([self.G.hat(v), self.G.hat(u)], [self._hat_shape] * 2)
+        if not self.matrix_points:  # (hat_G(v), u), stored like an element (g, w)
+            return self.pack(self.G.hat(v), u)
         V = self.G.hat(v)
         return block_matrix([[V, self.G.hat(u)], [None, V]])
 
     def vee(self, X):
         if not self.matrix_points:
-            k = math.prod(self._hat_shape)
-            V, U = unflatten(asarray(X), [0, k, 2 * k], [self._hat_shape] * 2)
-        else:
-            V, U = self._blocks(X)
+            V, u = self.unpack(X)
+            return self.join_vector(self.G.vee(V), u)
+        V, U = self._blocks(X)
         return self.join_vector(self.G.vee(V), self.G.vee(U))
-
-    @property
-    def _hat_shape(self):
-        return np.shape(self.G.hat(np.zeros(self.G.dim)))
 
     def exp(self, x):
         # Table II, row 1 (module docstring)
