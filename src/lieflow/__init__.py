@@ -15,10 +15,11 @@ from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, Extr
 from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
 from ._backend import namespace as array_namespace
 from .outcomes import Outcome
-from .result import EnsembleSolution, Solution
+from .result import EnsembleSolution, Linearization, Solution
 from .solve import solve
 from .compiled import integrate  # JAX is imported on the first call only
 from .ensemble import solve_ensemble
+from .linearization import linearize, propagate_covariance
 
 __version__ = "0.1.0"
 
@@ -28,5 +29,5 @@ __all__ = [
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
     "integrate", "solve_ensemble", "EnsembleSolution", "Outcome",
-    "array_namespace",
+    "array_namespace", "linearize", "propagate_covariance", "Linearization",
 ]

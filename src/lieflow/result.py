@@ -105,3 +105,40 @@ class EnsembleSolution(Ended):
         return (f"EnsembleSolution(method={self.method!r}, backend={self.backend!r}, "
                 f"trajectories={self.y.shape[1]}, stored={len(self.t)}, success={self.success}, "
                 f"message={self.message!r})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Linearization(Ended):
+    """Result of :func:`lieflow.linearize`: a fixed-step solve and its tangent linearisation.
+
+    Attributes
+    ----------
+    t : (K,) array
+        Times: every step (``save="all"``) or ``(t0, t_end)`` (``save="final"``).
+    y : array of shape ``(K, *point_shape)``
+        The nominal states, time first.
+    Phi : array of shape ``(K, dim, dim)``
+        State-transition matrices: ``d(t[k]) = Phi[k] d(t0)`` to first order, ``d`` the
+        perturbation in ``perturbation``'s convention; ``Phi[0]`` is the identity.
+    P : array of shape ``(K, dim, dim)`` or None
+        Covariances of ``d``, when ``P0`` was given.
+    F : array of shape ``(K - 1, dim, dim)`` or None
+        Each step's derivative with respect to ``d`` (``save="all"``).
+    G : array of shape ``(K - 1, dim, m)`` or None
+        Each step's derivative with respect to the noise input held over it.
+    perturbation : {"right", "left"}
+        ``"right"``: ``y = ybar exp(d)`` (left-invariant error ``ybar^{-1} y``);
+        ``"left"``: ``y = exp(d) ybar`` (right-invariant error ``y ybar^{-1}``).
+    nfev, outcome, message, method, success, status :
+        As for :class:`Solution`.
+    """
+
+    Phi: Any
+    P: Any = None
+    F: Any = None
+    G: Any = None
+    perturbation: str = "right"
+
+    def __repr__(self):
+        return (f"Linearization(method={self.method!r}, perturbation={self.perturbation!r}, "
+                f"stored={len(self.t)}, success={self.success}, message={self.message!r})")

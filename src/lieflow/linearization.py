@@ -1,0 +1,411 @@
+"""Uncertainty along the flow: state-transition matrices and covariance propagation.
+
+:func:`linearize` runs a fixed-step solve and, at every step, the derivative of the
+method's *discrete* step map in tangent coordinates of the group. Write the perturbed
+state as a group product with the nominal one:
+
+* ``perturbation="right"``: ``y = ybar exp(d)`` (a body-frame error; its group error
+  ``ybar^{-1} y`` is left-invariant, the invariant EKF's "left-invariant error");
+* ``perturbation="left"``: ``y = exp(d) ybar`` (a spatial error; ``y ybar^{-1}`` is
+  right-invariant, the "right-invariant error" of Barrau & Bonnabel, IEEE TAC 2017).
+
+Then one step ``y_{k+1} = S_k(y_k, w_k)`` of the chosen method, with ``w_k`` the value of
+an optional noise input held over the step, satisfies
+
+    ``d_{k+1} = F_k d_k + G_k w_k + O(|d_k|^2 + |w_k|^2)``,
+
+``F_k = dd_{k+1}/dd_k`` (``dim x dim``) and ``G_k = dd_{k+1}/dw_k`` (``dim x m``), and the
+state-transition matrix of the whole solve is ``Phi_k = F_{k-1} ... F_0``:
+``y(t_k; y0 exp(d)) = y(t_k) exp(Phi_k d + O(|d|^2))`` for the right perturbation.
+These are the derivatives of the discrete flow that the method computes (not of the
+exact flow), so a filter built on them is consistent with the integrator it runs.
+
+The covariance of ``d`` follows the linearised recursion
+
+    ``P_{k+1} = F_k P_k F_k^T + G_k (S / h_k) G_k^T``,
+
+where ``S`` (``m x m``) is the power spectral density of a continuous white noise
+``w(t)`` entering the generator: a step of length ``h_k`` sees the average of ``w`` over
+the step, whose covariance is ``S / h_k``. For noise given per sample (the usual IMU
+specification: each sample's error has covariance ``Sigma`` at sample interval
+``Delta``) with one step per sample, ``S = Sigma Delta`` gives ``Sigma`` back.
+
+How the derivatives are computed:
+
+* ``backend="jax"``: forward-mode differentiation (``jax.jacfwd``) of the step map inside
+  the compiled ``lax.scan``; exact to round-off.
+* ``backend="numpy"``: the fourth-order central difference
+  ``(8 (D(e) - D(-e)) - (D(2e) - D(-2e))) / (12 e)`` of the step map along each of the
+  ``dim + m`` coordinate directions, ``D`` the tangent coordinates of the perturbed step
+  relative to the nominal one. Its truncation error is ``O(e^4)`` and its round-off
+  ``O(eps / e)``: about 1e-12 relative with ``e = fd_step = 1e-3`` on problems whose step
+  map is smooth on that scale. The ``4 (dim + m)`` perturbed steps are one batched step
+  when the generator accepts batches (``vectorized=True``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from . import jax_runtime as rt
+from .actions import LeftAction, RightAction
+from .grid import time_grid
+from .methods import GeneratorError, System
+from .outcomes import Outcome
+from .problem import define
+from .recorder import StepFailure, locate_nonfinite
+from .result import Linearization
+from .validation import (check_callable, check_not_traced, check_positive, check_span,
+                         resolve_backend)
+
+PERTURBATIONS = ("right", "left")
+SAVES = ("all", "final")
+
+#: The offsets of the fourth-order central difference and their weights over ``12 e``.
+_STENCIL = np.array([1.0, -1.0, 2.0, -2.0])
+_WEIGHTS = np.array([8.0, -8.0, -1.0, 1.0]) / 12.0
+
+
+def perturb(group, y, d, perturbation):
+    """``y exp(d)`` (``"right"``) or ``exp(d) y`` (``"left"``); batched like the group."""
+    return group.right_exp(y, d) if perturbation == "right" else group.left_exp(d, y)
+
+
+def difference(group, ybar, y, perturbation):
+    """The tangent coordinates ``d`` of ``y`` about ``ybar``: ``log(ybar^{-1} y)``
+    (``"right"``) or ``log(y ybar^{-1})`` (``"left"``), so that
+    ``perturb(group, ybar, d, perturbation) == y``."""
+    if perturbation == "right":
+        return group.log(group.compose(group.inverse(ybar), y))
+    return group.log(group.compose(y, group.inverse(ybar)))
+
+
+def accumulate(xp, F, G, h, Phi, P, S):
+    """One step of ``Phi <- F Phi`` and ``P <- F P F^T + G (S/h) G^T`` on namespace ``xp``;
+    ``P`` (and ``S``, ``G``) may be None."""
+    Phi = F @ Phi
+    if P is not None:
+        P = F @ P @ F.T
+        if S is not None:
+            P = P + G @ (S / xp.abs(h)) @ G.T
+    return Phi, P
+
+
+def linearize(generator, y0, t_span, h=None, n_steps=None, method="rkmk4", action=None,
+              coordinates="exp", perturbation="right", noise_dim=0, P0=None,
+              noise_density=None, args=None, backend=None, save="all", vectorized=False,
+              fd_step=1e-3, check=True, tol=None) -> Linearization:
+    """A fixed-step solve with its state-transition matrices and, optionally, covariances.
+
+    Parameters
+    ----------
+    generator : callable
+        ``generator(t, y)`` as for :func:`lieflow.solve`; with ``args``,
+        ``generator(t, y, args)``; with ``noise_dim = m > 0`` it takes the noise input
+        last, ``generator(t, y, w)`` or ``generator(t, y, args, w)``, ``w`` of shape
+        ``(m,)`` (zeros on the nominal solve; e.g. gyroscope and accelerometer errors
+        added to the measured rates). With ``vectorized=True`` (NumPy) it is also called
+        with a batch: ``y`` of shape ``(B, *point_shape)`` and ``w`` of shape ``(B, m)``,
+        returning ``(B, dim)``; on the JAX backend it must be traceable.
+    y0 : array_like
+        Initial group element (the points must be group elements: a left or right action).
+    t_span : (t0, t1)
+    h, n_steps : float or int
+        The fixed step, or the number of equal steps (exactly one).
+    method, action, coordinates :
+        As for :func:`lieflow.solve`; the action is ``lf.LeftAction(G)`` or
+        ``lf.RightAction(G)``.
+    perturbation : {"right", "left"}
+        ``"right"``: ``y = ybar exp(d)``, the left-invariant (body-frame) error;
+        ``"left"``: ``y = exp(d) ybar``, the right-invariant (spatial) error.
+        ``d`` is in the group's algebra ordering (e.g. SE_2(3)'s ``(nu, rho, omega)``).
+    noise_dim : int
+        ``m``, the size of the generator's noise input (0: none).
+    P0 : array_like of shape ``(dim, dim)``, optional
+        Covariance of ``d`` at ``t0``; when given, ``P`` is propagated.
+    noise_density : array_like of shape ``(m, m)``, optional
+        Power spectral density ``S`` of the white noise ``w`` (see the module docstring:
+        per-sample covariance times the sample interval). Needs ``P0`` and ``noise_dim``.
+    args : object, optional
+        Parameters of the generator, as for :func:`lieflow.solve`.
+    backend : {None, "numpy", "jax"}
+        ``"jax"``: the compiled path, derivatives by forward-mode differentiation.
+    save : {"all", "final"}
+        Keep ``Phi`` and ``P`` at every step (``(K, dim, dim)``), or only at ``t0`` and the
+        end (for long runs: an hour at 200 Hz is 720 000 matrices).
+    vectorized : bool
+        NumPy: the generator accepts batches (see ``generator``), so the ``4 (dim + m)``
+        perturbed steps of the difference stencil run as one batched step.
+    fd_step : float
+        NumPy: the stencil's step ``e`` in the tangent coordinates and the noise input.
+    check, tol :
+        As for :func:`lieflow.solve` (membership of ``y0``).
+
+    Returns
+    -------
+    Linearization
+        ``t``, ``y`` (the nominal solve, time-first), ``Phi`` (``Phi[k]`` maps ``d`` at
+        ``t0`` to ``d`` at ``t[k]``), ``F`` and ``G`` per step (``save="all"``), ``P``
+        when ``P0`` is given, and how the run ended (``success``, ``message``): a
+        generator that fails mid-run keeps the steps before it.
+    """
+    check_not_traced(y0, t_span, h, args)
+    check_callable(generator, "generator", "generator(t, y)")
+    if perturbation not in PERTURBATIONS:
+        raise ValueError(f"perturbation must be one of {PERTURBATIONS} ('right': y = ybar exp(d), "
+                         f"'left': y = exp(d) ybar); got {perturbation!r}")
+    if save not in SAVES:
+        raise ValueError(f"save must be one of {SAVES}; got {save!r}")
+    if isinstance(noise_dim, bool) or not isinstance(noise_dim, (int, np.integer)) or noise_dim < 0:
+        raise ValueError(f"noise_dim must be an int >= 0 (the size of the generator's noise "
+                         f"input w); got {noise_dim!r}")
+    m = int(noise_dim)
+    nominal = _with_noise(generator, args, m, np.zeros(m)) if m else generator
+    t_grid = time_grid(*check_span(t_span), h, n_steps)
+    step = abs(t_grid[1] - t_grid[0]) if len(t_grid) > 1 else 1.0
+    problem = define(nominal, y0, t_span, step, method, action, coordinates, check, tol,
+                     args=None if m else args)
+    if not isinstance(problem.action, (LeftAction, RightAction)) or problem.kind != "element":
+        raise ValueError("linearize needs the states to be group elements under lf.LeftAction(G) "
+                         f"or lf.RightAction(G); got {problem.action!r} with {problem.kind} points")
+    d = problem.action.group.dim
+    P0, S = _covariances(P0, noise_density, d, m)
+    fd_step = check_positive(fd_step, "fd_step")
+    spec = _Spec(generator, args, m, perturbation, save)
+    if resolve_backend(backend, y0) == "jax":
+        return _linearize_jax(problem, spec, t_grid, P0, S)
+    return _linearize_numpy(problem, spec, t_grid, P0, S, vectorized, fd_step)
+
+
+def _covariances(P0, S, d, m):
+    """``P0`` (``(d, d)``) and ``S`` (``(m, m)``) as float arrays, checked, or None."""
+    if S is not None and (P0 is None or m == 0):
+        raise ValueError("noise_density needs P0 (the initial covariance) and noise_dim > 0 "
+                         "(the generator's noise input)")
+    out = []
+    for name, M, k in (("P0", P0, d), ("noise_density", S, m)):
+        if M is None:
+            out.append(None)
+            continue
+        M = np.array(M, dtype=float)
+        if M.shape != (k, k) or not np.isfinite(M).all():
+            raise ValueError(f"{name} must be a finite ({k}, {k}) matrix; got shape {M.shape}")
+        if not np.allclose(M, M.T, rtol=1e-12, atol=0.0):
+            raise ValueError(f"{name} must be symmetric (a covariance)")
+        out.append(M)
+    return tuple(out)
+
+
+def _with_noise(generator, args, m, w):
+    """``generator`` with its noise input bound to ``w``: ``(t, y) -> xi``."""
+    if args is None:
+        return lambda t, y: generator(t, y, w)
+    return lambda t, y: generator(t, y, args, w)
+
+
+class _Spec:
+    """What the step maps need besides the problem: the generator as the user wrote it,
+    its ``args``, the noise size, the perturbation and what to keep."""
+
+    def __init__(self, generator, args, m, perturbation, save):
+        self.generator, self.args, self.m = generator, args, m
+        self.perturbation, self.save = perturbation, save
+
+    def system(self, problem, w, system_type=System, batch_shape=()):
+        """The problem's generator with noise ``w`` (``(m,)`` or ``(B, m)``) bound."""
+        if self.m:
+            return system_type(_with_noise(self.generator, self.args, self.m, w), problem.action,
+                               problem.coordinates, batch_shape, problem.kind)
+        return system_type(self.generator, problem.action, problem.coordinates, batch_shape,
+                           problem.kind, self.args)
+
+
+def _directions(d, m, e):
+    """The stencil's perturbations: ``(4 (d + m), d)`` tangent and ``(4 (d + m), m)`` noise
+    offsets, ordered direction-major (``+e, -e, +2e, -2e`` for each direction)."""
+    offsets = np.kron(np.eye(d + m), (_STENCIL * e)[:, None])  # (4(d+m), d+m)
+    return offsets[:, :d], offsets[:, d:]
+
+
+def _finish(problem, spec, t, ys, Phis, Ps, Fs, Gs, nfev, outcome, facts, xp=np):
+    """The :class:`Linearization` of the kept steps: ``t`` (``(K,)``) and the stacked ``ys``,
+    ``Phis``, ``Ps`` (or None) at those times, ``Fs``, ``Gs`` per step (or None)."""
+    stack = xp.asarray if xp is not np else np.array
+    return Linearization(t=xp.asarray(t), y=stack(ys), Phi=stack(Phis),
+                         P=None if Ps is None else stack(Ps),
+                         F=None if Fs is None else stack(Fs),
+                         G=None if Gs is None or not spec.m else stack(Gs),
+                         perturbation=spec.perturbation, nfev=nfev, outcome=outcome,
+                         message=outcome.message(**facts), method=problem.method.name)
+
+
+def _linearize_numpy(problem, spec, t, P0, S, vectorized, e):
+    group, method, m = problem.action.group, problem.method, spec.m
+    d = group.dim
+    nominal = spec.system(problem, np.zeros(m))
+    deltas, noises = _directions(d, m, e)
+    B = len(deltas)
+    y, f0 = problem.y0, None
+    Phi, P = np.eye(d), P0
+    ys, Fs, Gs, Phis, Ps = [y], [], [], [Phi], [P]
+    nfev, outcome, facts = 0, Outcome.COMPLETED, {}
+    for k in range(len(t) - 1):
+        hk = t[k + 1] - t[k]
+        try:
+            r = method.step(nominal, t[k], y, hk, f0)
+            if not np.isfinite(r.y).all():
+                raise locate_nonfinite(method, nominal, t[k], y, hk)
+            Y = perturb(group, np.broadcast_to(y, (B,) + y.shape), deltas, spec.perturbation)
+            if vectorized:
+                batch = spec.system(problem, noises, batch_shape=(B,))
+                Yn = method.step(batch, t[k], Y, hk).y
+                nfev += batch.nfev
+            else:
+                Yn = []
+                for j in range(B):
+                    one = spec.system(problem, noises[j])
+                    Yn.append(method.step(one, t[k], Y[j], hk).y)
+                    nfev += one.nfev
+                Yn = np.array(Yn)
+            D = difference(group, np.broadcast_to(r.y, Yn.shape), Yn, spec.perturbation)
+            J = np.einsum("s,jsi->ij", _WEIGHTS, D.reshape(d + m, 4, d)) / e
+            if not np.isfinite(J).all():
+                raise StepFailure(Outcome.SOLVER_FAILED, reason=(
+                    f"the linearisation of the step from t = {float(t[k])!r} is not finite (a "
+                    f"step perturbed by fd_step = {e:g} left the generator's domain: take a "
+                    f"smaller fd_step)"))
+        except GeneratorError as err:
+            outcome, facts = err.outcome, err.facts
+            break
+        except StepFailure as failure:
+            outcome, facts = failure.outcome, failure.facts
+            break
+        F, G = J[:, :d], J[:, d:]
+        Phi, P = accumulate(np, F, G, hk, Phi, P, S)
+        y, f0 = r.y, r.f_new
+        if spec.save == "all":
+            ys.append(y), Fs.append(F), Gs.append(G), Phis.append(Phi), Ps.append(P)
+    done = k + 1 if outcome == Outcome.COMPLETED else k  # steps taken
+    if spec.save == "final":
+        t, ys, Phis, Ps, Fs, Gs = t[[0, done]], [ys[0], y], [Phis[0], Phi], [Ps[0], P], None, None
+    else:
+        t = t[:done + 1]
+    return _finish(problem, spec, t, ys, Phis, None if P0 is None else Ps, Fs, Gs,
+                   nominal.nfev + nfev, outcome, facts)
+
+
+def _linearize_jax(problem, spec, t, P0, S):
+    jnp = rt.load().numpy
+    d, m = problem.action.group.dim, spec.m
+    run = rt.cached(_compiled_linearization, spec.generator, problem.method, problem.action,
+                    problem.coordinates, problem.kind, spec.perturbation, m, spec.args is None,
+                    spec.save, P0 is not None, S is not None)
+    y, Phi, P, F, G = run(rt.float_array(problem.y0), jnp.asarray(t), spec.args,
+                          jnp.asarray(P0 if P0 is not None else np.zeros((d, d))),
+                          jnp.asarray(S if S is not None else np.zeros((m, m))))
+    nfev = (len(t) - 1) * problem.method.fevals * (1 + d + m)
+    P = None if P0 is None else P
+    if spec.save == "final":
+        if bool(jnp.isfinite(y).all() & jnp.isfinite(Phi).all()):
+            return _finish(problem, spec, t[[0, -1]], [problem.y0, y], [jnp.eye(d), Phi],
+                           None if P is None else [P0, P], None, None, nfev, Outcome.COMPLETED,
+                           {}, jnp)
+        # a failure: run again keeping every step, to name the step and keep those before it
+        full = _linearize_jax(problem, _Spec(spec.generator, spec.args, m, spec.perturbation,
+                                             "all"), t, P0, S)
+        ends = jnp.array([0, len(full.t) - 1])
+        return dataclasses.replace(full, t=full.t[ends], y=full.y[ends], Phi=full.Phi[ends],
+                                   P=None if full.P is None else full.P[ends], F=None, G=None)
+    finite = np.asarray(jnp.isfinite(y.reshape(len(t), -1)).all(axis=1)
+                        & jnp.isfinite(Phi.reshape(len(t), -1)).all(axis=1))
+    k = len(t) if finite.all() else int(np.argmin(finite))
+    outcome, facts = Outcome.COMPLETED, {}
+    if k < len(t):
+        failure = locate_nonfinite(problem.method, spec.system(problem, np.zeros(m)), t[k - 1],
+                                   np.asarray(y[k - 1]), t[k] - t[k - 1])
+        outcome, facts = failure.outcome, failure.facts
+    return _finish(problem, spec, t[:k], y[:k], Phi[:k], None if P is None else P[:k], F[:k - 1],
+                   G[:k - 1], nfev, outcome, facts, jnp)
+
+
+def _compiled_linearization(generator, method, action, coords, kind, perturbation, m, no_args,
+                            save, with_P, with_S):
+    """A jitted ``(y0, t, args, P0, S) -> (y, Phi, P, F, G)``: one ``lax.scan`` whose step
+    differentiates the method's step map by ``jax.jacfwd`` (all ``dim + m`` directions)."""
+    jax = rt.load()
+    jnp, lax = jax.numpy, jax.lax
+    group = action.group
+    d = group.dim
+
+    def run(y0, t, args, P0, S):
+        spec = _Spec(generator, None if no_args else args, m, perturbation, save)
+
+        def step_of(y, th, z):
+            delta, w = z[:d], z[d:]
+            system = spec.system(_Problem(action, coords, kind), w, rt.JaxSystem)
+            return method.step(system, th[0], perturb(group, y, delta, perturbation), th[1]).y
+
+        def body(carry, th):
+            y, Phi, P = carry
+            zero = jnp.zeros(d + m)
+            y_new = step_of(y, th, zero)
+            J = jax.jacfwd(lambda z: difference(group, y_new, step_of(y, th, z), perturbation))(zero)
+            F, G = J[:, :d], J[:, d:]
+            Phi, P = accumulate(jnp, F, G, th[1], Phi, P if with_P else None,
+                                S if with_S else None)
+            P = jnp.zeros_like(Phi) if P is None else P
+            out = (y_new, Phi, P, F, G) if save == "all" else None
+            return (y_new, Phi, P), out
+
+        start = (y0, jnp.eye(d), P0)
+        (y, Phi, P), out = lax.scan(body, start, (t[:-1], t[1:] - t[:-1]))
+        if save == "final":
+            return y, Phi, P, None, None
+        ys, Phis, Ps, Fs, Gs = out
+        return (jnp.concatenate([y0[None], ys]), jnp.concatenate([jnp.eye(d)[None], Phis]),
+                jnp.concatenate([P0[None], Ps]), Fs, Gs)
+
+    return rt.jit(run)
+
+
+class _Problem:
+    """The parts of an :class:`~lieflow.problem.InitialValueProblem` a step map needs,
+    inside a trace (where the checked problem itself is not at hand)."""
+
+    def __init__(self, action, coordinates, kind):
+        self.action, self.coordinates, self.kind = action, coordinates, kind
+
+
+def propagate_covariance(lin: Linearization, P0, noise_density=None):
+    """``P_k`` along a :class:`Linearization` kept with ``save="all"``:
+    ``P_{k+1} = F_k P_k F_k^T + G_k (S / h_k) G_k^T`` (the module docstring's recursion).
+
+    Parameters
+    ----------
+    lin : Linearization
+    P0 : array_like of shape ``(dim, dim)``
+        Covariance of the perturbation ``d`` at ``lin.t[0]`` (``lin.perturbation``'s
+        convention).
+    noise_density : array_like of shape ``(m, m)``, optional
+        ``S``, the power spectral density of the generator's noise input.
+
+    Returns
+    -------
+    ndarray of shape ``(len(lin.t), dim, dim)``
+    """
+    if lin.F is None:
+        raise ValueError("propagate_covariance needs the steps' F and G: linearize with "
+                         "save='all', or pass P0 (and noise_density) to linearize itself")
+    F = np.asarray(lin.F)
+    d = F.shape[-1]
+    m = 0 if lin.G is None else np.asarray(lin.G).shape[-1]
+    P0, S = _covariances(P0, noise_density, d, m)
+    G = None if lin.G is None else np.asarray(lin.G)
+    h = np.diff(np.asarray(lin.t))
+    Ps, P, Phi = [P0], P0, np.eye(d)
+    for k in range(len(F)):
+        Phi, P = accumulate(np, F[k], None if G is None else G[k], h[k], Phi, P, S)
+        Ps.append(P)
+    return np.array(Ps)
