@@ -19,6 +19,7 @@ from .result import EnsembleSolution, Solution
 from .solve import solve
 from .compiled import integrate  # JAX is imported on the first call only
 from .ensemble import solve_ensemble
+from . import navigation  # strapdown inertial navigation on SE_2(3): lf.navigation.Strapdown
 
 __version__ = "0.1.0"
 
@@ -28,5 +29,5 @@ __all__ = [
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
     "integrate", "solve_ensemble", "EnsembleSolution", "Outcome",
-    "array_namespace",
+    "array_namespace", "navigation",
 ]

@@ -60,10 +60,13 @@ class _SE23(LieGroup):
     n = 5
     quadratic = True  # hat(x) has SE(3)'s block form: the Cayley map lands in the group
 
-    def _split(self, g):
+    def parts(self, g):
+        """``(R, v, p)`` of element(s) ``g`` (..., 5, 5): shapes (..., 3, 3), (..., 3), (..., 3)."""
         return g[..., :3, :3], g[..., :3, 3], g[..., :3, 4]
 
-    def _element(self, R, v, p):
+    def element(self, R, v, p):
+        """The element(s) ``[[R, v, p], [0, 1, 0], [0, 0, 1]]`` (..., 5, 5) of attitude(s)
+        ``R`` (..., 3, 3), velocity ``v`` and position ``p`` (..., 3); NumPy or JAX."""
         xp = namespace(R, v, p)
         top = xp.concatenate([R, v[..., None], p[..., None]], axis=-1)
         bottom = xp.broadcast_to(xp.asarray(np.eye(5)[3:]), top.shape[:-2] + (2, 5))
@@ -93,7 +96,7 @@ class _SE23(LieGroup):
 
     def log(self, g):
         xp = namespace(g)
-        R, v, p = self._split(asarray(g, xp))
+        R, v, p = self.parts(asarray(g, xp))
         phi = SO3.log(R)
         return xp.concatenate([SO3.dexpinv(phi, v, "right"), SO3.dexpinv(phi, p, "right"), phi],
                               axis=-1)
@@ -102,15 +105,15 @@ class _SE23(LieGroup):
     def inverse(self, g):
         """``[[R^T, -R^T v, -R^T p], ...]``."""
         xp = namespace(g)
-        R, v, p = self._split(asarray(g, xp))
+        R, v, p = self.parts(asarray(g, xp))
         Rt = xp.swapaxes(R, -1, -2)
-        return self._element(Rt, -xp.matmul(Rt, v[..., None])[..., 0],
+        return self.element(Rt, -xp.matmul(Rt, v[..., None])[..., 0],
                              -xp.matmul(Rt, p[..., None])[..., 0])
 
     def project(self, g):
         """The rotation block projected (polar factor), ``v`` and ``p`` kept, exact rows."""
-        R, v, p = self._split(np.asarray(g, dtype=float))
-        return self._element(SO3.project(R), v, p)
+        R, v, p = self.parts(np.asarray(g, dtype=float))
+        return self.element(SO3.project(R), v, p)
 
     def defects(self, g):
         g = np.asarray(g, dtype=float)
@@ -122,7 +125,7 @@ class _SE23(LieGroup):
     # --- adjoint representations --------------------------------------------------
     def Ad(self, g, x):
         xp = namespace(g, x)
-        R, v, p = self._split(asarray(g, xp))
+        R, v, p = self.parts(asarray(g, xp))
         x = asarray(x, xp)
 
         def rotate(u):
