@@ -5,6 +5,7 @@ Subcommands::
     lieflow figure1 [--out DIR] [--quick]           the seed's Figure 1 on Example 23
     lieflow convergence PROBLEM [--methods M ...] [--out DIR]
     lieflow simulate EXAMPLE [--t1 T] [--method M] [--h H] [--plot FILE]
+                                                     (imu: --h is the sample interval)
     lieflow methods                                  the table of methods
 
 The subcommands run what the example modules expose (:mod:`lieflow.examples.registry`):

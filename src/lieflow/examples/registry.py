@@ -3,13 +3,15 @@
 ``lieflow convergence PROBLEM`` runs ``STUDIES[PROBLEM]()`` (a
 :class:`lieflow.examples.studies.Study`); ``lieflow simulate EXAMPLE`` calls
 ``SIMULATIONS[EXAMPLE](t1=..., method=..., h=..., plot=...)`` with the options given
-(``spacecraft``: :func:`lieflow.examples.spacecraft.command`, its ``simulate`` on S^3).
+(``spacecraft``: :func:`lieflow.examples.spacecraft.command`, its ``simulate`` on S^3;
+``imu``: ``h`` is the IMU's sample interval, and with ``plot=FILE`` the summary is also
+written to ``FILE`` with the suffixes ``.csv`` and ``.json``).
 """
 
 from __future__ import annotations
 
-from . import (example23, free_rigid_body, heavy_top, multirotor, pendulum, pendulum2, rigid_body,
-               spacecraft, suav)
+from . import (example23, free_rigid_body, heavy_top, imu, multirotor, pendulum, pendulum2,
+               rigid_body, spacecraft, suav)
 
 #: ``{name: study}``: each ``study()`` returns a :class:`lieflow.examples.studies.Study`.
 STUDIES = {"example23": example23.study, "pendulum": pendulum.study,
@@ -21,4 +23,5 @@ STUDIES = {"example23": example23.study, "pendulum": pendulum.study,
 SIMULATIONS = {"multirotor": multirotor.simulate, "suav": suav.simulate,
                "pendulum": pendulum.simulate, "rigid-body": rigid_body.simulate,
                "pendulum2": pendulum2.simulate, "heavy-top": heavy_top.simulate,
-               "free-rigid-body": free_rigid_body.simulate, "spacecraft": spacecraft.command}
+               "free-rigid-body": free_rigid_body.simulate, "spacecraft": spacecraft.command,
+               "imu": imu.simulate}
