@@ -236,7 +236,7 @@ def test_the_subcommands_offer_what_the_examples_expose():
     assert parser.parse_args(["convergence", "heavy-top"]).problem == "heavy-top"
     assert set(STUDIES) == {"example23", "pendulum", "rigid-body", "multirotor", "suav",
                             "pendulum2", "heavy-top", "free-rigid-body", "spacecraft"}
-    assert set(SIMULATIONS) == set(STUDIES) - {"example23"}
+    assert set(SIMULATIONS) == (set(STUDIES) - {"example23"}) | {"imu"}  # imu: no study
 
 
 MISSING = 'matplotlib is missing; install the plot extra: pip install "lieflow[plot]"'

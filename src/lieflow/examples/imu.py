@@ -238,6 +238,13 @@ def simulate(t1: float = T1, method=None, h: float = H, plot=None, noise=False, 
     return rows
 
 
+def command(t1: float = T1, method=None, h: float = H, plot=None) -> list:
+    """``lieflow simulate imu``: :func:`simulate` of noiseless samples (the command line has
+    the options ``--t1 --method --h --plot`` of every example; ``--h`` is the sample
+    interval)."""
+    return simulate(t1, method, h, plot)
+
+
 def main(argv=None):
     """``python -m lieflow.examples.imu [--t1 T] [--method M] [--h H] [--plot FILE] [--noise]
     [--bias] [--seed N]``."""

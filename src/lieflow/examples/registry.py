@@ -4,8 +4,8 @@
 :class:`lieflow.examples.studies.Study`); ``lieflow simulate EXAMPLE`` calls
 ``SIMULATIONS[EXAMPLE](t1=..., method=..., h=..., plot=...)`` with the options given
 (``spacecraft``: :func:`lieflow.examples.spacecraft.command`, its ``simulate`` on S^3;
-``imu``: ``h`` is the IMU's sample interval, and with ``plot=FILE`` the summary is also
-written to ``FILE`` with the suffixes ``.csv`` and ``.json``).
+``imu``: :func:`lieflow.examples.imu.command`, ``h`` the IMU's sample interval, and with
+``plot=FILE`` the summary also goes to ``FILE`` with the suffixes ``.csv`` and ``.json``).
 """
 
 from __future__ import annotations
@@ -24,4 +24,4 @@ SIMULATIONS = {"multirotor": multirotor.simulate, "suav": suav.simulate,
                "pendulum": pendulum.simulate, "rigid-body": rigid_body.simulate,
                "pendulum2": pendulum2.simulate, "heavy-top": heavy_top.simulate,
                "free-rigid-body": free_rigid_body.simulate, "spacecraft": spacecraft.command,
-               "imu": imu.simulate}
+               "imu": imu.command}
