@@ -110,9 +110,11 @@ def navigation_generator(y, gyro, accel, gravity):
         hat(w)``, ``v' = R a + g``, ``p' = v``.
     """
     xp = namespace(y, gyro, accel, gravity)
-    Rt = xp.swapaxes(y[..., :3, :3], -1, -2)
-    nu = accel + xp.matmul(Rt, gravity[..., None])[..., 0]
-    rho = xp.matmul(Rt, y[..., :3, 3:4])[..., 0]
+    R = y[..., :3, :3]
+    # R^T x as a product and a sum over the rows, not a matmul: XLA's CPU compiler fuses
+    # that with the rest of a compiled step (as lieflow.SE23.compose does)
+    nu = accel + (R * gravity[..., :, None]).sum(axis=-2)
+    rho = (R * y[..., :3, 3:4]).sum(axis=-2)
     shape = xp.broadcast_shapes(nu.shape, rho.shape, xp.shape(gyro))
     return xp.concatenate([xp.broadcast_to(nu, shape), xp.broadcast_to(rho, shape),
                            xp.broadcast_to(gyro, shape)], axis=-1)

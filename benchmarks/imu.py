@@ -1,0 +1,207 @@
+"""Benchmark: one hour of 200 Hz IMU samples dead-reckoned on SE_2(3), against the exact ZOH step and SciPy.
+
+The climbing figure-eight of :mod:`lieflow.examples.imu` (analytic pose, rates and specific
+force), sampled without noise at 200 Hz for ``T1 = 3600`` s (720 000 samples). Errors are
+those of the final state against the analytic pose: position ``|p - p_true|`` (m) and
+attitude ``|log(R_true^T R)|`` (rad).
+
+Measured (wall time; best of ``REPEATS`` for runs under ``LONG_S`` s, else one run):
+
+* lieflow ``Strapdown.dead_reckon`` (linear interpolation, one step per sample interval)
+  compiled (``backend="jax"``: one ``lax.scan`` over the intervals; the first call, which
+  compiles, is reported apart) for ``JAX_METHODS``, and on NumPy for ``NUMPY_METHODS``;
+  (NumPy over the first ``NUMPY_T1`` s only, its time scaled to the hour: fixed steps cost
+  the same each, and its states equal the compiled path's to round-off, which
+  ``tests/test_navigation.py`` checks);
+* lieflow adaptive ``rkmk45`` through the global generator ``Strapdown.generator``
+  (``lf.solve``, NumPy) at ``rtol = atol = SCIPY_TOL``;
+* the exact zero-order-hold step (``Strapdown.exact_zoh``) on both backends;
+* SciPy ``solve_ivp`` RK45 and DOP853 on ``(q, v, p)`` (10 numbers; the attitude a unit
+  quaternion, scalar last, renormalised inside the right-hand side and at the end) with the
+  same linearly interpolated inputs, at ``rtol = atol = SCIPY_TOL``.
+
+Target: the compiled path integrates the hour in under 1 s on these 2 cores (rkmk4).
+
+Second study, at 100, 200 and 1000 Hz over ``RATIO_T1`` s: the position error of the exact
+ZOH step over that of compiled rkmk4 on linearly interpolated samples. The hold is first
+order in the sample interval ``dt`` and the interpolation second order, so the ratio
+should grow like ``1/dt``; the fitted exponent of the ratio against the rate is printed.
+
+Run ``python -m benchmarks.imu [--quick]`` from the repository root; results go to
+``benchmarks/results/imu.json`` (``--quick``: a 20 s flight, fewer methods, one round, to
+``imu_quick.json``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.spatial.transform import Rotation
+
+from ._harness import Run, best_of, jax_runtime, parse_args, verdict
+
+jax = jax_runtime()  # before lieflow's first compiled call: CPU devices and float64
+
+import lieflow as lf  # noqa: E402
+from lieflow.examples import imu  # noqa: E402
+
+T1, RATE = 3600.0, 200.0
+JAX_METHODS = ("rkmk4", "rkmk4_opt", "cf4", "lie_euler", "rkmk6")
+NUMPY_METHODS, NUMPY_T1 = ("rkmk4",), 120.0
+SCIPY_METHODS, SCIPY_TOL = ("RK45", "DOP853"), 1e-9
+RATIO_T1, RATIO_RATES = 600.0, (100.0, 200.0, 1000.0)
+REPEATS, LONG_S = 3, 5.0
+TARGET_S = 1.0
+QUICK = {"t1": 20.0, "jax_methods": ("rkmk4", "lie_euler"), "numpy_methods": ("rkmk4",),
+         "numpy_t1": 10.0, "ratio_t1": 20.0, "repeats": 1}
+
+
+def timed(fn, repeats, ready=None):
+    """``(seconds, result)``: one run, and when it took under ``LONG_S`` the best of
+    ``repeats`` (:func:`best_of`)."""
+    wall, _, out = best_of(fn, 1, ready)
+    if wall < LONG_S and repeats > 1:
+        again, _, out = best_of(fn, repeats - 1, ready)
+        wall = min(wall, again)
+    return wall, out
+
+
+def final_errors(y, reference):
+    """Position and attitude error of the final state ``y[-1]``."""
+    dp, dR = imu.errors(np.asarray(y)[-1:], reference[-1:])
+    return float(dp[0]), float(dR[0])
+
+
+def row(solver, method, seconds, steps, y, reference, **extra):
+    dp, dR = final_errors(y, reference)
+    out = {"solver": solver, "method": method, "seconds": seconds, "steps": steps,
+           "us_per_step": 1e6 * seconds / steps, "position_error_m": dp,
+           "attitude_error_rad": dR, **extra}
+    span = f"  (first {extra['t1']:g} s; the hour: {extra['hour_s']:.0f} s)" if "t1" in extra else ""
+    print(f"  {solver:<13} {method:<9} {seconds:9.3f} s {out['us_per_step']:8.2f} us/step  "
+          f"position {dp:.3e} m  attitude {dR:.3e} rad{span}", flush=True)
+    return out
+
+
+def quaternion_rhs(samples):
+    """What a user writes: ``z = (q, v, p)``, ``q' = q (w/2, 0)`` (Hamilton, scalar last,
+    ``R`` from ``q / |q|``), ``v' = R a + g``, ``p' = v``, inputs linearly interpolated."""
+    g = samples.gravity
+
+    def rhs(t, z):
+        q, v = z[:4], z[4:7]
+        w, a = samples.inputs(t)
+        x, y, s, c = q / np.linalg.norm(q)
+        R = np.array([[1 - 2 * (y * y + s * s), 2 * (x * y - s * c), 2 * (x * s + y * c)],
+                      [2 * (x * y + s * c), 1 - 2 * (x * x + s * s), 2 * (y * s - x * c)],
+                      [2 * (x * s - y * c), 2 * (y * s + x * c), 1 - 2 * (x * x + y * y)]])
+        x, y, s, c = q
+        wx, wy, wz = w
+        q_dot = 0.5 * np.array([c * wx + y * wz - s * wy, c * wy + s * wx - x * wz,
+                                c * wz + x * wy - y * wx, -x * wx - y * wy - s * wz])
+        return np.concatenate([q_dot, R @ a + g, v])
+
+    return rhs
+
+
+def scipy_row(samples, reference, method, tol):
+    """SciPy ``solve_ivp`` on :func:`quaternion_rhs`, the final state as a 5 x 5 pose."""
+    y0 = imu.truth(samples.t[:1])[0]
+    R0, v0, p0 = lf.SE23.parts(y0)
+    q0 = lf.SO3.to_scipy(R0).as_quat()  # scalar last
+
+    def run():
+        sol = solve_ivp(quaternion_rhs(samples), (samples.t[0], samples.t[-1]),
+                        np.concatenate([q0, v0, p0]), method=method, rtol=tol, atol=tol)
+        if not sol.success:
+            raise RuntimeError(f"scipy {method}: {sol.message}")
+        return sol
+
+    seconds, sol = timed(run, 1)
+    q = sol.y[:4, -1] / np.linalg.norm(sol.y[:4, -1])
+    R = lf.SO3.from_scipy(Rotation.from_quat(q))
+    y = lf.SE23.element(R, sol.y[4:7, -1], sol.y[7:, -1])[None]
+    return row("scipy", method, seconds, len(sol.t) - 1, y, reference, nfev=int(sol.nfev),
+               tol=tol)
+
+
+def hour(t1, jax_methods, numpy_methods, numpy_t1, repeats):
+    """The rows of the long flight at :data:`RATE`."""
+    samples = imu.imu_samples(t1, 1.0 / RATE)
+    reference = imu.truth(samples.t[-1:])
+    y0 = imu.truth(samples.t[:1])[0]
+    steps = len(samples.t) - 1
+    print(f"{steps} samples at {RATE:g} Hz over {t1:g} s")
+    rows, compile_s = [], {}
+    ready = jax.block_until_ready
+    for method in jax_methods:
+        first, _, _ = best_of(lambda: samples.dead_reckon(y0, method, backend="jax").y, 1, ready)
+        seconds, y = timed(lambda: samples.dead_reckon(y0, method, backend="jax").y, repeats, ready)
+        compile_s[method] = first - seconds
+        rows.append(row("lieflow-jax", method, seconds, steps, y, reference, first_call_s=first))
+    short = imu.imu_samples(numpy_t1, 1.0 / RATE)
+    for method in numpy_methods:
+        seconds, y = timed(lambda: short.dead_reckon(y0, method).y, repeats)
+        rows.append(row("lieflow", method, seconds, len(short.t) - 1, y,
+                        imu.truth(short.t[-1:]), t1=numpy_t1,
+                        hour_s=seconds * steps / (len(short.t) - 1)))
+    seconds, sol = timed(lambda: lf.solve(samples.generator, y0, (0.0, t1), method="rkmk45",
+                                          rtol=SCIPY_TOL, atol=SCIPY_TOL,
+                                          action=samples.action), 1)
+    if not sol.success:
+        raise RuntimeError(f"lieflow rkmk45: {sol.message}")
+    rows.append(row("lieflow", "rkmk45", seconds, len(sol.t) - 1, sol.y, reference,
+                    nfev=sol.nfev, tol=SCIPY_TOL))
+    best_of(lambda: samples.exact_zoh(y0, backend="jax").y, 1, ready)  # compile
+    seconds, y = timed(lambda: samples.exact_zoh(y0, backend="jax").y, repeats, ready)
+    rows.append(row("exact-zoh-jax", "zoh", seconds, steps, y, reference))
+    seconds, y = timed(lambda: samples.exact_zoh(y0).y, repeats)
+    rows.append(row("exact-zoh", "zoh", seconds, steps, y, reference))
+    for method in SCIPY_METHODS:
+        rows.append(scipy_row(samples, reference, method, SCIPY_TOL))
+    return rows, compile_s
+
+
+def ratios(t1):
+    """Position error of the exact ZOH step over compiled rkmk4's (linear interpolation)
+    at each of :data:`RATIO_RATES`, and the fitted exponent of the ratio in the rate."""
+    out = []
+    print(f"\nposition error, exact ZOH over rkmk4 on linear interpolation, {t1:g} s:")
+    for rate in RATIO_RATES:
+        samples = imu.imu_samples(t1, 1.0 / rate)
+        reference = imu.truth(samples.t[-1:])
+        y0 = imu.truth(samples.t[:1])[0]
+        zoh = final_errors(samples.exact_zoh(y0, backend="jax").y, reference)[0]
+        rk = final_errors(samples.dead_reckon(y0, "rkmk4", backend="jax").y, reference)[0]
+        out.append({"rate_hz": rate, "zoh_position_error_m": zoh,
+                    "rkmk4_position_error_m": rk, "ratio": zoh / rk})
+        print(f"  {rate:6g} Hz: zoh {zoh:.3e} m, rkmk4 {rk:.3e} m, ratio {zoh / rk:.3e}")
+    exponent = float(np.polyfit(np.log(RATIO_RATES), np.log([r["ratio"] for r in out]), 1)[0])
+    print(f"  the ratio grows like rate^{exponent:.2f} (1/dt would be rate^1)")
+    return out, exponent
+
+
+def main(argv=None):
+    args = parse_args("imu", __doc__, argv)
+    quick = QUICK if args.quick else {"t1": T1, "jax_methods": JAX_METHODS,
+                                      "numpy_methods": NUMPY_METHODS, "numpy_t1": NUMPY_T1,
+                                      "ratio_t1": RATIO_T1, "repeats": REPEATS}
+    run = Run("imu", __doc__.strip().splitlines()[0], args.quick, None)
+    rows, compile_s = hour(quick["t1"], quick["jax_methods"], quick["numpy_methods"],
+                           quick["numpy_t1"], quick["repeats"])
+    ratio_rows, exponent = ratios(quick["ratio_t1"])
+    compiled = next(r for r in rows if r["solver"] == "lieflow-jax" and r["method"] == "rkmk4")
+    scale = T1 / quick["t1"]  # the quick run's time, scaled to the hour
+    target = verdict(compiled["seconds"] * scale, TARGET_S)
+    print(f"\ncompiled rkmk4, the hour{' (scaled from the quick span)' if args.quick else ''}: "
+          f"{compiled['seconds'] * scale:.2f} s: {target}")
+    run.finish({"t1": quick["t1"], "numpy_t1": quick["numpy_t1"], "rate_hz": RATE, "repeats": quick["repeats"],
+                "long_s": LONG_S, "scipy_tol": SCIPY_TOL, "rows": rows, "compile_s": compile_s,
+                "ratio_t1": quick["ratio_t1"], "ratios": ratio_rows,
+                "ratio_exponent": exponent,
+                "target": {"compiled_rkmk4_hour_s": compiled["seconds"] * scale,
+                           "target_s": TARGET_S, "verdict": target}})
+
+
+if __name__ == "__main__":
+    main()
