@@ -356,12 +356,12 @@ class Strapdown:
         ``"linear"``: the inputs run from one sample to the next; ``"zoh"``: each held.
         ``gravity`` is not batched (shape ``(3,)``).
         """
-        check_interpolation(interpolation)
         dt = np.diff(self.t)
-        slope = (lambda x: np.diff(x, axis=0) / dt[:, None]) if interpolation == "linear" \
-            else (lambda x: np.zeros_like(x[:-1]))
-        return Interval(dt, self.gyro[:-1], slope(self.gyro), self.accel[:-1], slope(self.accel),
-                        self.gravity)
+        if check_interpolation(interpolation) == "linear":
+            gyro_rate, accel_rate = (np.diff(x, axis=0) / dt[:, None] for x in (self.gyro, self.accel))
+        else:
+            gyro_rate = accel_rate = np.zeros((len(dt), 3))
+        return Interval(dt, self.gyro[:-1], gyro_rate, self.accel[:-1], accel_rate, self.gravity)
 
     def dead_reckon(self, y0, method="rkmk4", substeps=1, interpolation="linear",
                     backend=None) -> Trajectory:
@@ -397,15 +397,12 @@ class Strapdown:
         action, method, coords = bind(self.action, method, "exp")
         intervals = self.intervals(interpolation)
         if backend == "jax":
-            jnp = rt.load().numpy
             run = rt.cached(compiled_reckoning, method, action, substeps)
-            return Trajectory(jnp.asarray(self.t), run(rt.float_array(y0), rt.load().tree_util.tree_map(
-                rt.float_array, intervals)))
-        ys = [y0]
-        fsal = method.fsal
+            intervals = rt.load().tree_util.tree_map(rt.float_array, intervals)
+            return Trajectory(rt.float_array(self.t), run(rt.float_array(y0), intervals))
+        ys, fsal = [y0], method.fsal
         for k in range(len(self.t) - 1):
-            interval = Interval(intervals.dt[k], intervals.gyro[k], intervals.gyro_rate[k],
-                                intervals.accel[k], intervals.accel_rate[k], self.gravity)
+            interval = Interval(*(leaf[k] for leaf in intervals[:-1]), self.gravity)
             system = System(interval_generator, action, coords, args=interval)
             h, y = interval.dt / substeps, ys[-1]
             f0 = system.f(0.0, y) if fsal else None  # not carried over: the inputs may jump
@@ -425,8 +422,7 @@ class Strapdown:
         args = (y0, self.gyro[:-1], self.accel[:-1], dt, self.gravity)
         if backend == "jax":
             args = tuple(rt.float_array(a) for a in args)
-            return Trajectory(rt.load().numpy.asarray(self.t),
-                              rt.cached(compiled_exact_zoh)(*args))
+            return Trajectory(rt.float_array(self.t), rt.cached(compiled_exact_zoh)(*args))
         return Trajectory(self.t.copy(), exact_zoh_states(*args))
 
 
