@@ -36,9 +36,10 @@ interpolation) serves :func:`lieflow.solve` with any method, adaptive ones too.
 
 The exact zero-order-hold step
 ------------------------------
-With constant body inputs ``(w, a)`` over ``dt`` the flow is known in closed form
-(Forster et al., IEEE T-RO 2017, eqs. 26-33; Barrau & Bonnabel, IEEE TAC 2017; Brossard,
-Barrau & Bonnabel, IEEE T-RO 2020):
+With constant body inputs ``(w, a)`` over ``dt`` the flow is known in closed form (the
+preintegration of Forster, Carlone, Dellaert & Scaramuzza, IEEE T-RO 2017, written on
+SE_2(3) as by Barrau & Bonnabel, IEEE TAC 2017, and Brossard, Barrau, Chauchat &
+Bonnabel, IEEE T-RO 2022):
 
     ``R+ = R Exp(w dt)``,
     ``v+ = v + g dt + R J(w dt) a dt``,
