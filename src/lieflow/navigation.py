@@ -112,13 +112,19 @@ def navigation_generator(y, gyro, accel, gravity):
     """
     xp = namespace(y, gyro, accel, gravity)
     R = y[..., :3, :3]
-    # R^T x as a product and a sum over the rows, not a matmul: XLA's CPU compiler fuses
-    # that with the rest of a compiled step (as lieflow.SE23.compose does)
-    nu = accel + (R * gravity[..., :, None]).sum(axis=-2)
-    rho = (R * y[..., :3, 3:4]).sum(axis=-2)
-    shape = xp.broadcast_shapes(nu.shape, rho.shape, xp.shape(gyro))
-    return xp.concatenate([xp.broadcast_to(nu, shape), xp.broadcast_to(rho, shape),
-                           xp.broadcast_to(gyro, shape)], axis=-1)
+    if xp is np:
+        Rt = np.swapaxes(R, -1, -2)
+        nu, rho = accel + Rt @ gravity, (Rt @ y[..., :3, 3:4])[..., 0]
+    else:
+        # R^T x as a product and a sum over the rows, not a matmul: XLA's CPU compiler
+        # fuses that with the rest of a compiled step (as lieflow.SE23.compose does)
+        nu = accel + (R * gravity[..., :, None]).sum(axis=-2)
+        rho = (R * y[..., :3, 3:4]).sum(axis=-2)
+    parts = [nu, rho, gyro]
+    if not nu.shape == rho.shape == xp.shape(gyro):  # a batch of points or of inputs
+        shape = xp.broadcast_shapes(nu.shape, rho.shape, xp.shape(gyro))
+        parts = [xp.broadcast_to(x, shape) for x in parts]
+    return xp.concatenate(parts, axis=-1)
 
 
 class Interval(NamedTuple):
@@ -309,15 +315,18 @@ class Strapdown:
         ``ValueError`` (a solve then ends with ``success=False`` at that time).
         """
         xp = namespace(t)
-        times = xp.asarray(self.t)
+        last = len(self.t) - 2  # the last interval's index
         if xp is np:
             span = self.t[-1] - self.t[0]
             if not (self.t[0] - 1e-12 * span <= t <= self.t[-1] + 1e-12 * span):
                 raise ValueError(f"t = {t!r} lies outside the samples' times [{self.t[0]!r}, "
                                  f"{self.t[-1]!r}]")
-        k = xp.clip(xp.searchsorted(times, t, side="right") - 1, 0, len(self.t) - 2)
+            times, gyro, accel = self.t, self.gyro, self.accel
+            k = min(max(int(np.searchsorted(times, t, side="right")) - 1, 0), last)
+        else:
+            times, gyro, accel = (xp.asarray(x) for x in (self.t, self.gyro, self.accel))
+            k = xp.clip(xp.searchsorted(times, t, side="right") - 1, 0, last)
         weight = (t - times[k]) / (times[k + 1] - times[k])
-        gyro, accel = xp.asarray(self.gyro), xp.asarray(self.accel)
         return (gyro[k] + weight * (gyro[k + 1] - gyro[k]),
                 accel[k] + weight * (accel[k + 1] - accel[k]))
 
