@@ -144,7 +144,7 @@ def hour(t1, jax_methods, numpy_methods, numpy_t1, repeats):
         seconds, y = timed(lambda: short.dead_reckon(y0, method).y, repeats)
         rows.append(row("lieflow", method, seconds, len(short.t) - 1, y,
                         imu.truth(short.t[-1:]), t1=numpy_t1,
-                        hour_s=seconds * steps / (len(short.t) - 1)))
+                        hour_s=seconds * T1 * RATE / (len(short.t) - 1)))
     seconds, sol = timed(lambda: lf.solve(samples.generator, y0, (0.0, t1), method="rkmk45",
                                           rtol=SCIPY_TOL, atol=SCIPY_TOL,
                                           action=samples.action), 1)
