@@ -20,6 +20,7 @@ from .solve import solve
 from .compiled import integrate  # JAX is imported on the first call only
 from .ensemble import solve_ensemble
 from .linearization import linearize, propagate_covariance
+from . import navigation  # strapdown inertial navigation on SE_2(3): lf.navigation.Strapdown
 
 __version__ = "0.1.0"
 
@@ -29,5 +30,5 @@ __all__ = [
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
     "integrate", "solve_ensemble", "EnsembleSolution", "Outcome",
-    "array_namespace", "linearize", "propagate_covariance", "Linearization",
+    "array_namespace", "linearize", "propagate_covariance", "Linearization", "navigation",
 ]
