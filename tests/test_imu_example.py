@@ -115,3 +115,19 @@ def test_noise_and_bias_enter_the_samples():
 def test_a_sample_interval_that_does_not_divide_the_span_is_refused():
     with pytest.raises(ValueError, match="must divide t1"):
         imu.imu_samples(1.0, 0.3)
+
+
+def test_propagated_uncertainty_matches_monte_carlo():
+    samples = imu.imu_samples(5.0, 0.01)
+    n = 400
+    study = imu.uncertainty(samples, imu.truth(samples.t[:1])[0], n, seed=3)
+    row = imu.uncertainty_summary(study)
+    # the Monte Carlo mean square of a Gaussian error in 3 dimensions has relative standard
+    # deviation at most sqrt(2 / n) = 7% (one dimension dominating); its root, half that:
+    # 4 standard deviations are 14%
+    assert abs(row["position_rms_ratio"] - 1) < 0.14
+    assert abs(row["attitude_rms_ratio"] - 1) < 0.14
+    assert study["position_deviation"].shape == (n, len(samples.t))
+    # the same seed draws the same runs
+    again = imu.uncertainty(samples, imu.truth(samples.t[:1])[0], 5, seed=3)
+    np.testing.assert_array_equal(again["position_deviation"], study["position_deviation"][:5])

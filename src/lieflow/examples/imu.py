@@ -10,7 +10,10 @@ sin(phi) cos(theta), psi' cos(phi) cos(theta) - theta' sin(phi))``, and the spec
 and constant biases, the samples are dead-reckoned by several lieflow methods (linear
 interpolation, one step per sample interval) and by the exact zero-order-hold step of the
 preintegration literature (:mod:`lieflow.navigation`); the position error ``|p - p_true|``
-and attitude error ``|log(R_true^T R)|`` are drawn against time.
+and attitude error ``|log(R_true^T R)|`` are drawn against time. Beside them, the error
+that the IMU's white noise adds: its covariance propagated along the flight by
+:func:`lieflow.linearize` against a Monte Carlo of noisy sample sets
+(:func:`uncertainty`).
 
 Run ``lieflow simulate imu [--t1 T] [--method M] [--h H] [--plot FILE]`` (``--h``: the
 sample interval) or ``python -m lieflow.examples.imu [...] [--noise] [--bias]``; with a
@@ -29,8 +32,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..actions import RightAction
 from ..groups.se23 import SE23
 from ..groups.so3 import SO3
+from ..linearization import linearize
 from ..navigation import GRAVITY, Strapdown
 from ..plotting import finish, panels
 from .studies import begin_simulation, headline, print_lines
@@ -172,13 +177,97 @@ def write_summary(path, rows, settings):
     return written
 
 
+#: The step of the covariance propagation (s): the noise enters through its density
+#: ``S = sigma^2 h_sample``, so the linearisation need not step once per sample.
+COVARIANCE_STEP = 0.05
+
+
+def uncertainty(imu: Strapdown, y0, n_runs: int, seed: int = 0, step: float = COVARIANCE_STEP):
+    """The propagated covariance of the dead-reckoning error from white IMU noise against a
+    Monte Carlo of ``n_runs`` noisy sample sets.
+
+    The covariance is :func:`lieflow.linearize` of ``imu``'s navigation generator with the
+    noise input (``Strapdown.noisy_generator``) in the right-invariant (``"left"``)
+    convention, ``y = exp(d) ybar`` with ``d = (nu, rho, omega)``, from a known initial
+    state (``P0 = 0``), with the density ``S = diag(sigma^2) h`` of :data:`GYRO_NOISE` and
+    :data:`ACCEL_NOISE` per sample at the sample interval ``h``. To first order the
+    position error is ``rho + omega x p`` and the attitude error ``omega``, so their RMS
+    sizes are ``sqrt(trace(H P H^T))``, ``H = [0, I, -hat(p)]``, and ``sqrt(trace(P_omega))``.
+    Each Monte Carlo run draws fresh noise per sample (``SeedSequence(seed)`` spawned per
+    run) and dead-reckons it by the exact zero-order-hold step; its deviation is taken
+    from the same step on the noiseless samples.
+
+    Returns
+    -------
+    dict
+        ``t`` (the linearisation's times), ``position_rms`` and ``attitude_rms`` (predicted,
+        ``(K,)``), ``t_samples`` and the runs' ``position_deviation`` and
+        ``attitude_deviation`` (``(n_runs, n)``), and their ``mc_position_rms`` and
+        ``mc_attitude_rms``.
+    """
+    h = float(imu.t[1] - imu.t[0])
+    sigma = np.r_[np.full(3, GYRO_NOISE), np.full(3, ACCEL_NOISE)]
+    lin = linearize(imu.noisy_generator, y0, (imu.t[0], imu.t[-1]), h=max(step, h),
+                    action=RightAction(SE23), perturbation="left", noise_dim=6,
+                    P0=np.zeros((9, 9)), noise_density=np.diag(sigma**2) * h, vectorized=True)
+    p = SE23.parts(lin.y)[2]
+    H = np.zeros((len(lin.t), 3, 9))
+    H[:, :, 3:6] = np.eye(3)
+    H[:, :, 6:9] = -SO3.hat(p)
+    position_rms = np.sqrt(np.trace(H @ lin.P @ np.swapaxes(H, 1, 2), axis1=1, axis2=2))
+    attitude_rms = np.sqrt(np.trace(lin.P[:, 6:9, 6:9], axis1=1, axis2=2))
+    nominal = imu.exact_zoh(y0).y
+    dp, dR = [], []
+    for child in np.random.SeedSequence(seed).spawn(n_runs):
+        rng = np.random.default_rng(child)
+        noisy = Strapdown(imu.t, imu.gyro + GYRO_NOISE * rng.standard_normal(imu.gyro.shape),
+                          imu.accel + ACCEL_NOISE * rng.standard_normal(imu.accel.shape),
+                          gravity=imu.gravity)
+        run_p, run_R = errors(noisy.exact_zoh(y0).y, nominal)
+        dp.append(run_p), dR.append(run_R)
+    dp, dR = np.array(dp), np.array(dR)
+    return {"t": lin.t, "position_rms": position_rms, "attitude_rms": attitude_rms,
+            "t_samples": imu.t, "position_deviation": dp, "attitude_deviation": dR,
+            "mc_position_rms": np.sqrt((dp**2).mean(axis=0)),
+            "mc_attitude_rms": np.sqrt((dR**2).mean(axis=0))}
+
+
+def envelope_drawer(study: dict, shown: int = 20):
+    """The ``envelope`` hook of :func:`draw_errors` for an :func:`uncertainty` ``study``: a
+    few Monte Carlo deviations (grey), their RMS, and three times the predicted RMS."""
+
+    def draw(ax_p, ax_R):
+        t, ts = study["t"], study["t_samples"]
+        for ax, key in ((ax_p, "position"), (ax_R, "attitude")):
+            runs = study[f"{key}_deviation"]
+            for run in runs[:shown]:
+                ax.semilogy(ts[1:], run[1:], color="0.75", lw=0.5, zorder=0)
+            ax.semilogy(ts[1:], study[f"mc_{key}_rms"][1:], color="k", lw=1.5,
+                        label=f"Monte Carlo RMS ({len(runs)} runs)")
+            ax.semilogy(t[1:], study[f"{key}_rms"][1:], color="tab:red", ls="--",
+                        label="propagated RMS, sqrt(trace P)")
+            ax.semilogy(t[1:], 3 * study[f"{key}_rms"][1:], color="tab:red", ls=":",
+                        label="3 x propagated RMS")
+
+    return draw
+
+
+def uncertainty_summary(study: dict) -> dict:
+    """The final predicted and Monte Carlo RMS sizes and their ratios."""
+    row = {}
+    for key, unit in (("position", "m"), ("attitude", "rad")):
+        predicted, sampled = study[f"{key}_rms"][-1], study[f"mc_{key}_rms"][-1]
+        row.update({f"{key}_rms_propagated_{unit}": float(predicted),
+                    f"{key}_rms_monte_carlo_{unit}": float(sampled),
+                    f"{key}_rms_ratio": float(sampled / predicted)})
+    return row
+
+
 def draw_errors(t, runs, reference, path, title, envelope=None):
     """Position and attitude error against time, log scale, one line per run.
 
-    ``envelope``: the hook for the propagated 3-sigma envelope against Monte Carlo
-    samples (issue 13; the covariance propagation is not part of this module yet). When
-    given, ``envelope(ax_position, ax_attitude)`` draws it on the two axes; None draws
-    nothing.
+    ``envelope``: when given, ``envelope(ax_position, ax_attitude)`` draws more on the two
+    axes (:func:`envelope_drawer`: the propagated uncertainty against Monte Carlo).
     """
     fig, (ax_p, ax_R) = panels(2, (12, 4.8))
     for label, (y, _) in runs.items():
@@ -194,7 +283,7 @@ def draw_errors(t, runs, reference, path, title, envelope=None):
 
 
 def simulate(t1: float = T1, method=None, h: float = H, plot=None, noise=False, bias=False,
-             seed=0, envelope=None) -> list:
+             seed=0, monte_carlo: int = 0) -> list:
     """Sample the flight, dead-reckon it, print the errors; with ``plot``, draw them and
     write the summary beside the figure (``.csv``, ``.json``).
 
@@ -211,8 +300,10 @@ def simulate(t1: float = T1, method=None, h: float = H, plot=None, noise=False, 
         The figure (PNG); the summary goes to the same path with ``.csv`` and ``.json``.
     noise, bias, seed :
         As for :func:`imu_samples`.
-    envelope : callable, optional
-        The 3-sigma hook of :func:`draw_errors`.
+    monte_carlo : int
+        With ``N > 0``: also propagate the covariance of the error that the IMU's white
+        noise causes and compare it with ``N`` noisy dead reckonings (:func:`uncertainty`);
+        the figure shows both and the summary gains their final RMS sizes.
 
     Returns
     -------
@@ -232,17 +323,34 @@ def simulate(t1: float = T1, method=None, h: float = H, plot=None, noise=False, 
     print_lines({r["run"]: f"position error {r['final_position_error_m']:.3e} m (max "
                  f"{r['max_position_error_m']:.3e}), attitude {r['final_attitude_error_rad']:.3e} "
                  f"rad, {r['seconds']:.2f} s" for r in rows})
+    envelope = None
+    if monte_carlo:
+        start = time.perf_counter()
+        study = uncertainty(imu_samples(t1, h), reference[0], monte_carlo, seed)
+        settings["uncertainty"] = uncertainty_summary(study)
+        envelope = envelope_drawer(study)
+        u = settings["uncertainty"]
+        print(f"  propagated RMS position {u['position_rms_propagated_m']:.3e} m, Monte Carlo "
+              f"{u['position_rms_monte_carlo_m']:.3e} m (ratio {u['position_rms_ratio']:.3f}); "
+              f"attitude {u['attitude_rms_propagated_rad']:.3e} rad, Monte Carlo "
+              f"{u['attitude_rms_monte_carlo_rad']:.3e} rad (ratio {u['attitude_rms_ratio']:.3f}); "
+              f"{time.perf_counter() - start:.1f} s")
     if plot:
         draw_errors(imu.t, runs, reference, plot, f"IMU dead reckoning at {rate:g} Hz", envelope)
         write_summary(plot, rows, settings)
     return rows
 
 
+#: Monte Carlo runs of ``lieflow simulate imu``'s uncertainty study.
+MONTE_CARLO = 100
+
+
 def command(t1: float = T1, method=None, h: float = H, plot=None) -> list:
-    """``lieflow simulate imu``: :func:`simulate` of noiseless samples (the command line has
-    the options ``--t1 --method --h --plot`` of every example; ``--h`` is the sample
-    interval)."""
-    return simulate(t1, method, h, plot)
+    """``lieflow simulate imu``: :func:`simulate` of noiseless samples (the methods' own
+    errors) beside the uncertainty that the IMU's noise would add, propagated and by
+    :data:`MONTE_CARLO` runs (the command line has the options ``--t1 --method --h
+    --plot`` of every example; ``--h`` is the sample interval)."""
+    return simulate(t1, method, h, plot, monte_carlo=MONTE_CARLO)
 
 
 def main(argv=None):
@@ -256,6 +364,8 @@ def main(argv=None):
     parser.add_argument("--noise", action="store_true", help="white noise on the samples")
     parser.add_argument("--bias", action="store_true", help="constant biases on the samples")
     parser.add_argument("--seed", type=int, default=0, help="the noise's seed")
+    parser.add_argument("--monte-carlo", type=int, default=0, metavar="N",
+                        help="propagate the noise's covariance against N noisy runs")
     simulate(**vars(parser.parse_args(argv)))
 
 
