@@ -22,6 +22,12 @@ Measured (wall time; best of ``REPEATS`` for runs under ``LONG_S`` s, else one r
 
 Target: the compiled path integrates the hour in under 1 s on these 2 cores (rkmk4).
 
+Covariance cost: ``lf.linearize`` (rkmk4, one step per sample, the IMU's noise input, the
+right-invariant error, ``P`` propagated, ``save="final"``) against ``lf.solve`` of the same
+generator at the same steps (``Strapdown.generator``, linear interpolation), both compiled
+over the hour and both on NumPy over ``NUMPY_T1`` s (``vectorized=True``: the stencil's
+perturbed steps as one batch). Target: the covariance costs at most 3 times the solve.
+
 Second study, at 100, 200 and 1000 Hz over ``RATIO_T1`` s: the position error of the exact
 ZOH step over that of compiled rkmk4 on linearly interpolated samples. The hold is first
 order in the sample interval ``dt`` and the interpolation second order, so the ratio
@@ -52,6 +58,7 @@ SCIPY_METHODS, SCIPY_TOL = ("RK45", "DOP853"), 1e-9
 RATIO_T1, RATIO_RATES = 600.0, (100.0, 200.0, 1000.0)
 REPEATS, LONG_S = 3, 5.0
 TARGET_S = 1.0
+COVARIANCE_TARGET = 3.0
 QUICK = {"t1": 20.0, "jax_methods": ("rkmk4", "lie_euler"), "numpy_methods": ("rkmk4",),
          "numpy_t1": 10.0, "ratio_t1": 20.0, "repeats": 1}
 
@@ -162,6 +169,42 @@ def hour(t1, jax_methods, numpy_methods, numpy_t1, repeats):
     return rows, compile_s
 
 
+def covariance_cost(t1, numpy_t1, repeats):
+    """Wall time of the covariance propagation over that of the solve it accompanies."""
+    out = []
+    print("\ncovariance propagation (lf.linearize) over the solve (lf.solve), rkmk4:")
+    sigma = np.r_[np.full(3, imu.GYRO_NOISE), np.full(3, imu.ACCEL_NOISE)]
+    for backend, span in (("jax", t1), ("numpy", numpy_t1)):
+        samples = imu.imu_samples(span, 1.0 / RATE)
+        y0 = imu.truth(samples.t[:1])[0]
+        common = dict(h=1.0 / RATE, method="rkmk4", action=samples.action, backend=backend)
+        ready = jax.block_until_ready if backend == "jax" else None
+
+        def solve():
+            return lf.solve(samples.generator, y0, (0.0, span), **common).y
+
+        def propagate():
+            return lf.linearize(samples.noisy_generator, y0, (0.0, span), **common,
+                                perturbation="left", noise_dim=6, P0=np.zeros((9, 9)),
+                                noise_density=np.diag(sigma**2) / RATE, save="final",
+                                vectorized=backend == "numpy").P
+
+        first_solve = best_of(solve, 1, ready)[0] if backend == "jax" else None
+        first_lin = best_of(propagate, 1, ready)[0] if backend == "jax" else None
+        solve_s, _ = timed(solve, repeats, ready)
+        lin_s, P = timed(propagate, repeats, ready)
+        ratio = lin_s / solve_s
+        out.append({"backend": backend, "t1": span, "solve_s": solve_s, "linearize_s": lin_s,
+                    "ratio": ratio, "first_solve_s": first_solve,
+                    "first_linearize_s": first_lin,
+                    "final_position_sigma_m": float(np.sqrt(np.trace(np.asarray(P[-1])[3:6, 3:6]))),
+                    "verdict": verdict(ratio, COVARIANCE_TARGET)})
+        print(f"  {backend:5s} over {span:g} s: solve {solve_s:.3f} s, linearize {lin_s:.3f} s, "
+              f"{out[-1]['verdict']}"
+              + (f"; first calls {first_solve:.1f} s and {first_lin:.1f} s" if first_solve else ""))
+    return out
+
+
 def ratios(t1):
     """Position error of the exact ZOH step over compiled rkmk4's (linear interpolation)
     at each of :data:`RATIO_RATES`, and the fitted exponent of the ratio in the rate."""
@@ -190,6 +233,7 @@ def main(argv=None):
     rows, compile_s = hour(quick["t1"], quick["jax_methods"], quick["numpy_methods"],
                            quick["numpy_t1"], quick["repeats"])
     ratio_rows, exponent = ratios(quick["ratio_t1"])
+    covariance_rows = covariance_cost(quick["t1"], quick["numpy_t1"], quick["repeats"])
     compiled = next(r for r in rows if r["solver"] == "lieflow-jax" and r["method"] == "rkmk4")
     scale = T1 / quick["t1"]  # the quick run's time, scaled to the hour
     target = verdict(compiled["seconds"] * scale, TARGET_S)
@@ -198,7 +242,7 @@ def main(argv=None):
     run.finish({"t1": quick["t1"], "numpy_t1": quick["numpy_t1"], "rate_hz": RATE, "repeats": quick["repeats"],
                 "long_s": LONG_S, "scipy_tol": SCIPY_TOL, "rows": rows, "compile_s": compile_s,
                 "ratio_t1": quick["ratio_t1"], "ratios": ratio_rows,
-                "ratio_exponent": exponent,
+                "ratio_exponent": exponent, "covariance": covariance_rows,
                 "target": {"compiled_rkmk4_hour_s": compiled["seconds"] * scale,
                            "target_s": TARGET_S, "verdict": target}})
 
