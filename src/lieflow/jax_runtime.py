@@ -3,7 +3,8 @@
 Nothing here integrates; :mod:`lieflow.compiled` and :mod:`lieflow.ensemble` build
 their loops on it.
 
-Precision. lieflow never changes JAX's configuration behind the user's back. With
+Precision. lieflow never changes JAX's configuration behind the user's back (the one
+exception, the compile cache directory, is below). With
 JAX's default (x64 off) the compiled path computes in float32, and the solvers say so in
 their message; for float64, and agreement with the NumPy path to round-off, turn x64 on
 *before creating any JAX array*: ``jax.config.update("jax_enable_x64", True)``, the
@@ -17,11 +18,28 @@ with XLA's older loop emitters (:data:`CPU_OPTIONS`), faster for the many small
 elementwise kernels of a Lie group step (figures in ``benchmarks/README.md``). JAX takes
 compiler options only for a jit called outside any trace, so :func:`lieflow.integrate`,
 which may run inside the user's own ``jit``, keeps JAX's defaults.
+
+Compile cache (the one exception to the rule above). A second process running the same
+solver should not compile it again, and JAX's persistent compilation cache, which does
+this, is a process-wide setting: there is no per-function cache directory. So when
+lieflow first loads JAX it points ``jax_compilation_cache_dir`` at a per-user directory,
+``$XDG_CACHE_HOME/lieflow/jax`` (``~/.cache/lieflow/jax`` without ``XDG_CACHE_HOME``),
+*only if the user has configured no cache directory* (a directory set by
+``JAX_COMPILATION_CACHE_DIR`` or ``jax.config.update`` is left as it is and used). Other
+functions the user compiles in that process may then be cached there too, under JAX's
+own thresholds. lieflow's solvers compile in well under JAX's default one-second
+threshold for writing an entry, so while one of them is called the thresholds are
+lowered for that call and that thread only (a thread-local JAX config context), not
+globally. Opt out with the environment variable ``LIEFLOW_JAX_CACHE=0`` (set before
+lieflow loads JAX; ``LIEFLOW_JAX_CACHE=/some/dir`` chooses the directory instead), or
+with :func:`compile_cache` (``compile_cache(False)`` undoes what lieflow set, never the
+user's own setting). The cache holds executables JAX will run: keep it private to you.
 """
 
 from __future__ import annotations
 
 import math
+import os
 
 from .actions import Action
 from .methods import System
@@ -38,6 +56,7 @@ def load():
             raise ImportError("the compiled path needs JAX: pip install 'lieflow[jax]' "
                               "(or pip install jax)") from err
         _modules.append(jax)
+        _default_cache(jax)
     return _modules[0]
 
 
@@ -48,6 +67,106 @@ def setup(x64=True):
     if x64:
         jax.config.update("jax_enable_x64", True)
     return jax
+
+
+# --- the persistent compile cache --------------------------------------------------
+
+#: The environment variable of lieflow's compile cache: ``0`` (or ``off``, ``false``,
+#: ``no``) turns it off, a path chooses its directory, unset or ``1`` the default one.
+CACHE_ENV = "LIEFLOW_JAX_CACHE"
+_OFF = ("0", "off", "false", "no")
+_cache = {"dir": None, "scoped": False}  # the directory lieflow set; thresholds scoped
+
+
+def default_cache_dir() -> str:
+    """The per-user directory of lieflow's compile cache: ``$XDG_CACHE_HOME/lieflow/jax``,
+    or ``~/.cache/lieflow/jax`` when ``XDG_CACHE_HOME`` is unset."""
+    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
+    return os.path.join(base, "lieflow", "jax")
+
+
+def _default_cache(jax):
+    """At lieflow's first load of JAX: the cache of :envvar:`LIEFLOW_JAX_CACHE`, unless it
+    says off or the user has configured a cache directory of their own."""
+    setting = os.environ.get(CACHE_ENV, "").strip()
+    if setting.lower() in _OFF:
+        return
+    _cache["scoped"] = True
+    if jax.config.jax_compilation_cache_dir is None:
+        _set_cache_dir(jax, setting if setting not in ("", "1") else default_cache_dir())
+
+
+def _set_cache_dir(jax, directory):
+    from jax.experimental.compilation_cache import compilation_cache
+
+    jax.config.update("jax_compilation_cache_dir", directory)
+    compilation_cache.reset_cache()  # JAX reads the directory once, at its first use
+    _cache["dir"] = directory
+
+
+def compile_cache(directory=True):
+    """Turn lieflow's persistent compile cache on, move it, or turn it off.
+
+    Parameters
+    ----------
+    directory : bool or str or os.PathLike
+        True: the default directory (:func:`default_cache_dir`); a path: that directory;
+        False or None: off, i.e. JAX's cache directory is set back to None if lieflow set
+        it (a directory the user configured is left alone) and lieflow's solvers compile
+        under JAX's own thresholds.
+
+    Returns
+    -------
+    str or None
+        The directory JAX's persistent cache now uses, None when none.
+
+    Notes
+    -----
+    This sets JAX's process-wide ``jax_compilation_cache_dir`` (see the module's notes);
+    it takes effect for functions compiled after the call.
+    """
+    jax = load()
+    if directory is None or directory is False:
+        if _cache["dir"] is not None and jax.config.jax_compilation_cache_dir == _cache["dir"]:
+            _set_cache_dir(jax, None)
+        _cache["dir"], _cache["scoped"] = None, False
+    else:
+        _set_cache_dir(jax, default_cache_dir() if directory is True else os.fspath(directory))
+        _cache["scoped"] = True
+    return jax.config.jax_compilation_cache_dir
+
+
+def _thresholds():
+    """JAX's thread-local contexts of the minimum compile time and the minimum entry size
+    of a cache entry, or ``()`` where this JAX lacks them."""
+    from jax._src import config  # the public jax.config has no context managers for these
+
+    states = (getattr(config, "persistent_cache_min_compile_time_secs", None),
+              getattr(config, "persistent_cache_min_entry_size_bytes", None))
+    return () if None in states else states
+
+
+class CachedCompile:
+    """A jitted function whose calls, and so its compiles, run with no minimum compile time
+    and no minimum size for a cache entry (in the calling thread only), so that lieflow's
+    solvers are written to the compile cache; every other attribute (``lower``, ...) is the
+    jitted function's."""
+
+    def __init__(self, jitted):
+        self.jitted = jitted
+        self.thresholds = _thresholds()
+
+    def __call__(self, *args, **kwargs):
+        if not (_cache["scoped"] and self.thresholds):
+            return self.jitted(*args, **kwargs)
+        min_time, min_size = self.thresholds
+        with min_time(0.0), min_size(-1):  # -1: no minimum, and JAX may not override it
+            return self.jitted(*args, **kwargs)
+
+    def __getattr__(self, name):
+        if name == "jitted":  # not yet set (e.g. while unpickling): no recursion
+            raise AttributeError(name)
+        return getattr(self.jitted, name)
 
 
 #: Said in a result's message when the compiled path ran in float32.
@@ -68,11 +187,11 @@ _compiler_options = []
 
 def jit(fn, top_level=True):
     """``jax.jit(fn)`` with :data:`CPU_OPTIONS` when JAX runs on the CPU and accepts them
-    (checked once). ``top_level=False`` for a function that may run inside the user's
+    (checked once), as a :class:`CachedCompile` (written to the compile cache). ``top_level=False`` for a function that may run inside the user's
     ``jit``, ``vmap`` or ``grad``, where JAX refuses compiler options."""
     jax = load()
     if not top_level:
-        return jax.jit(fn)
+        return CachedCompile(jax.jit(fn))
     if not _compiler_options:
         options = None
         if jax.default_backend() == "cpu":
@@ -82,7 +201,7 @@ def jit(fn, top_level=True):
             except Exception:  # pragma: no cover - an XLA that dropped the option
                 options = None
         _compiler_options.append(options)
-    return jax.jit(fn, compiler_options=_compiler_options[0])
+    return CachedCompile(jax.jit(fn, compiler_options=_compiler_options[0]))
 
 
 def float_array(y):
