@@ -3,6 +3,15 @@
 Measured (``time.perf_counter`` after ``jax.block_until_ready``; best of ``REPEATS``
 runs; process CPU time alongside, which other work on the machine inflates less):
 
+0. lieflow's own cost per step against the bare loop (:func:`bare_loop`): a jitted
+   ``lax.scan`` that makes the 4 calls of Example 23's field of one rkmk4 step and nothing
+   else (rkmk4 with its arithmetic taken out: each stage's point is ``y`` plus a multiple
+   of ``hat`` of the previous stage's value, so that the calls are made in sequence, as in
+   the method). ``lf.integrate`` with ``rkmk4``, ``rk4`` and ``rkmk4_opt`` over the same
+   10^4 steps, for ``unroll`` 1, 2 and 4, timed round-robin with the bare loop; the ratio
+   of each step to the bare step (wall and CPU time), and the kernels XLA runs per step
+   (:func:`kernels_per_step`: ``fusion`` and ``dot`` instructions and ``copy``-es in the
+   compiled loop's body, divided by ``unroll``);
 1. single trajectory, ``rkmk4``, h = 1e-3 over t in [0, 10] (10^4 steps) with
    ``lf.integrate``: microseconds per step after compilation, and the
    compile time (first call minus a warm call) separately, for ``unroll`` 1, 2, 4 and for
@@ -42,6 +51,7 @@ minutes on 2 busy cores (under 2 with --quick).
 
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
@@ -112,6 +122,84 @@ def fresh(gen):
         return gen(t, y)
 
     return generator
+
+
+def hat(k):
+    """``hat(k)`` for ``k`` ``(3,)`` in ``jax.numpy`` (the bare loop's own, not lieflow's)."""
+    return jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+
+
+#: The bare loop's stage points are ``y + EPS hat(K)``: the calls then depend on each other
+#: as in a step, while the state stays bounded over 10^4 steps (the field is not a rotation's
+#: velocity off SO(3), so a true step size would let it grow without bound)
+EPS = 1e-9
+
+
+def bare_loop(gen, n):
+    """A jitted ``(y0, t0, t1) -> y``: ``n`` steps of 4 calls of ``gen`` and nothing else
+    (no exponential, no ``dexpinv``, no time grid): the floor of a 4-stage step's cost."""
+    def run(y0, t0, t1):
+        h = (t1 - t0) / n
+
+        def body(y, k):
+            t = t0 + k * h
+            K1 = gen(t, y)
+            K2 = gen(t + 0.5 * h, y + EPS * hat(K1))
+            K3 = gen(t + 0.5 * h, y + EPS * hat(K2))
+            K4 = gen(t + h, y + EPS * hat(K3))
+            return y + EPS * hat(K4), None
+
+        return jax.lax.scan(body, y0, jnp.arange(n, dtype=float))[0]
+
+    return jax.jit(run)
+
+
+def kernels_per_step(fn, args, unroll):
+    """The kernels of one step in the compiled loop of ``fn(*args)``: the ``fusion``,
+    ``dot`` and ``copy`` instructions of the (first) ``while`` body of the optimised HLO,
+    divided by ``unroll``."""
+    text = jax.jit(fn).lower(*args).compile().as_text()
+    name = re.search(r"body=%?([\w.\-]+)", text).group(1)
+    start = text.index(f"\n%{name} ")
+    body = text[start:text.index("\n}", start)]
+    count = {op: len(re.findall(rf"= \S+ {op}\(", body)) / unroll for op in ("fusion", "dot", "copy")}
+    return {**count, "total": sum(count.values())}
+
+
+def overhead(repeats):
+    """Part 0: lieflow's compiled step against :func:`bare_loop`, per method and ``unroll``."""
+    n = 10_000
+    y0 = jnp.asarray(ex.Y0)
+    bare = bare_loop(literal, n)
+    rows = []
+    for unroll in (1, 2, 4):
+        jobs = {"bare": (lambda: bare(y0, 0.0, ex.T1), kernels_per_step(bare, (y0, 0.0, ex.T1), 1))}
+        for method in ("rkmk4", "rk4", "rkmk4_opt"):
+            def run(y, method=method):
+                return lf.integrate(literal, y, 0.0, ex.T1, n, method=method, action=ACTION,
+                                    unroll=unroll)
+
+            fn = jax.jit(run)  # what lf.integrate compiles, here with the HLO at hand
+            jobs[method] = (lambda fn=fn: fn(y0), kernels_per_step(run, (y0,), unroll))
+        best = {name: [np.inf, np.inf] for name in jobs}
+        for name, (call, _) in jobs.items():
+            jax.block_until_ready(call())  # compile
+        for _ in range(repeats):  # round-robin: a burst of load hits every job alike
+            for name, (call, _) in jobs.items():
+                wall, cpu, _ = timed(call, 1)
+                best[name] = [min(best[name][0], wall), min(best[name][1], cpu)]
+        for name, (call, kernels) in jobs.items():
+            rows.append({"loop": name, "unroll": unroll, "steps": n,
+                         "us_per_step": 1e6 * best[name][0] / n,
+                         "cpu_us_per_step": 1e6 * best[name][1] / n,
+                         "ratio": best[name][0] / best["bare"][0],
+                         "cpu_ratio": best[name][1] / best["bare"][1], "kernels": kernels})
+            r = rows[-1]
+            print(f"  unroll {unroll} {name:9s}: {r['us_per_step']:6.3f} us/step (cpu "
+                  f"{r['cpu_us_per_step']:.3f}), / bare {r['ratio']:.2f} (cpu {r['cpu_ratio']:.2f}); "
+                  f"kernels per step {kernels['fusion']:.0f} fusions + {kernels['dot']:.0f} dots + "
+                  f"{kernels['copy']:.1f} copies", flush=True)
+    return rows
 
 
 def single_trajectory():
@@ -253,6 +341,8 @@ def main(argv=None):
     info = machine(jax)
     run = Run("compiled", f"the compiled path: JAX {info['jax']} on {info['jax_devices']}, "
               f"{info['cpus']} CPUs", args.quick, info)
+    print("0. one trajectory against the bare loop (4 calls of the field per step)")
+    bare = overhead(REPEATS + 2 if args.quick else 3 * REPEATS)
     print("1. single trajectory, Example 23, rkmk4, 10^4 steps")
     single = single_trajectory()
     print("2. time to error 1e-8, compiled rkmk4_opt vs rk4 (unroll 2)")
@@ -260,8 +350,14 @@ def main(argv=None):
     print("3. ensembles, rkmk4 (save='final')")
     ens = ensembles(QUICK if args.quick else FULL)
     summary = summarise(single, wp, ens)
+    summary["against_bare"] = {
+        name: min((r for r in bare if r["loop"] == name), key=lambda r: r["cpu_ratio"])
+        for name in ("rkmk4", "rk4", "rkmk4_opt")}
+    print("\nagainst the bare loop (best unroll, CPU time): " + ", ".join(
+        f"{name} {r['cpu_ratio']:.2f}x (unroll {r['unroll']}, {r['kernels']['total']:.0f} kernels)"
+        for name, r in summary["against_bare"].items()) + " (targets: rkmk4 <= 2.5, rk4 <= 1.5)")
     print_summary(summary)
-    result = {"repeats": REPEATS, "single": single, "work_precision": wp_rows, "ensembles": ens,
+    result = {"repeats": REPEATS, "against_bare": bare, "single": single, "work_precision": wp_rows, "ensembles": ens,
               "summary": summary}
     run.finish(result)
     return result

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .._backend import asarray, assemble, components, kernel_namespace, namespace
+from .._backend import asarray, assemble, components, is_jax_array, kernel_namespace, namespace
 from . import coefficients as coef
 from .base import LieGroup
 from .matrix import nearest_rotation, orthogonality_defects
@@ -65,7 +65,7 @@ def exp_components(w):
     ``a = (1-cos t)/t^2``, ``t = |w|``, through ``W^2 = w w^T - t^2 I``."""
     x, y, z = w
     t2 = x * x + y * y + z * z
-    s, a = coef.sinc(t2), coef.one_minus_cos(t2)
+    s, a = angle_coefficients(t2)[:2]
     c = 1.0 - a * t2  # cos t
     ax, ay, az = a * x, a * y, a * z
     sx, sy, sz = s * x, s * y, s * z
@@ -73,6 +73,48 @@ def exp_components(w):
     return [c + ax * x, axy - sz, axz + sy,
             axy + sz, c + ay * y, ayz - sx,
             axz - sy, ayz + sx, c + az * z]
+
+
+def angle_coefficients(t2):
+    """``(sin t/t, (1 - cos t)/t^2, g(t))`` of one angle, ``t2 = t^2``: the coefficients of
+    ``exp(u)`` and of ``dexpinv_u`` (``g`` of :data:`~lieflow.groups.coefficients.half_cot`).
+
+    On NumPy ``g`` is None unless needed (:func:`dexpinv_coefficient`). On JAX the three are
+    computed together and held together by ``lax.optimization_barrier``: XLA then evaluates
+    them in one kernel (one square root, two sines), which the ``exp`` and the ``dexpinv``
+    of the same ``u`` in an RKMK stage share after common-subexpression elimination, instead
+    of recomputing the sines inside each consumer's kernel (Example 23: 15% less per
+    compiled rkmk4 step, ``benchmarks/compiled.py``).
+    """
+    if type(t2) is float or not is_jax_array(t2):
+        return coef.sinc(t2), coef.one_minus_cos(t2), None
+    import jax  # only reached with JAX arrays
+
+    both = jax.lax.optimization_barrier(jax.numpy.stack(
+        [coef.sinc(t2), coef.one_minus_cos(t2), coef.half_cot(t2)], axis=-1))
+    return both[..., 0], both[..., 1], both[..., 2]
+
+
+def dexpinv_coefficient(t2):
+    """``g(t)`` of ``dexpinv_u = I - U/2 + g U^2``, shared with ``exp(u)`` on JAX
+    (:func:`angle_coefficients`)."""
+    g = angle_coefficients(t2)[2] if is_jax_array(t2) else None
+    return coef.half_cot(t2) if g is None else g
+
+
+def columns(g):
+    """The columns of matrices ``g`` ``(..., 3, 3)`` as component lists ``[g0j, g1j, g2j]``."""
+    return [[g[..., 0, j], g[..., 1, j], g[..., 2, j]] for j in range(3)]
+
+
+def rows(g):
+    """The rows of matrices ``g`` ``(..., 3, 3)`` as component lists ``[gi0, gi1, gi2]``."""
+    return [[g[..., i, 0], g[..., i, 1], g[..., i, 2]] for i in range(3)]
+
+
+def from_columns(cols, xp):
+    """The matrix ``(..., 3, 3)`` with these columns (component lists)."""
+    return assemble([cols[j][i] for i in range(3) for j in range(3)], xp, (3, 3))
 
 
 def cross(a, b):
@@ -110,7 +152,8 @@ class RotationAlgebra(LieGroup):
     def _dexpinv_right(self, u, v):
         xp = kernel_namespace(u, v)
         u, v = components(u, xp), components(v, xp)
-        return assemble(rodrigues_components(u, v, -0.5, coef.half_cot(dot_components(u, u))), xp)
+        return assemble(rodrigues_components(u, v, -0.5, dexpinv_coefficient(dot_components(u, u))),
+                        xp)
 
     def scipy_input(self, x, what: str):
         """``x`` as a float array of one element or a batch of them (``what`` names the
@@ -162,6 +205,32 @@ class _SO3(RotationAlgebra):
     def exp(self, w):
         xp = kernel_namespace(w)
         return assemble(exp_components(components(w, xp)), xp, (3, 3))
+
+    # On JAX, exp(u) g and g exp(u) are written entrywise (Rodrigues' formula on each column
+    # or row of g), which XLA fuses into one kernel with the coefficients' arithmetic; the
+    # 3x3 product they replace is a kernel of its own (Example 23, compiled rkmk4: 38 -> 29
+    # kernels per step, benchmarks/compiled.py). On NumPy one 3x3 product is cheaper than
+    # the entrywise arithmetic, and is kept. (The velocities hat(xi) g, written so, measured
+    # no faster: the product is kept there.)
+
+    def left_exp(self, u, g):
+        xp = namespace(u, g)
+        if xp is np:
+            return super().left_exp(u, g)
+        u = components(u, xp)
+        s, a = angle_coefficients(dot_components(u, u))[:2]
+        # exp(u) v = v + s u x v + a u x (u x v) on each column v
+        return from_columns([rodrigues_components(u, v, s, a) for v in columns(g)], xp)
+
+    def right_exp(self, g, u):
+        xp = namespace(g, u)
+        if xp is np:
+            return super().right_exp(g, u)
+        u = components(u, xp)
+        s, a = angle_coefficients(dot_components(u, u))[:2]
+        # row r of g exp(u) is (exp(u)^T r^T)^T = (exp(-u) r^T)^T
+        return assemble([e for r in rows(g) for e in rodrigues_components(u, r, -s, a)], xp,
+                        (3, 3))
 
     def log(self, R):
         xp = namespace(R)
