@@ -98,8 +98,9 @@ def angle_coefficients(t2):
 def dexpinv_coefficient(t2):
     """``g(t)`` of ``dexpinv_u = I - U/2 + g U^2``, shared with ``exp(u)`` on JAX
     (:func:`angle_coefficients`)."""
-    g = angle_coefficients(t2)[2] if is_jax_array(t2) else None
-    return coef.half_cot(t2) if g is None else g
+    if type(t2) is float or not is_jax_array(t2):
+        return coef.half_cot(t2)
+    return angle_coefficients(t2)[2]
 
 
 def columns(g):

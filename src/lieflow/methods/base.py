@@ -281,13 +281,15 @@ class HermiteDense:
 def linear_combination(coefficients, vectors, indices):
     """``sum_j coefficients[j] vectors[j]`` over ``indices``, the non-zero entries.
 
-    ``coefficients`` is a NumPy row; ``vectors`` NumPy or JAX arrays of one shape.
+    ``coefficients`` is a NumPy row; ``vectors`` a list of NumPy or JAX arrays of one
+    shape, or the NumPy array of :func:`stage_values` (the vectors along its first axis).
     """
     n = indices[-1] + 1
-    if len(indices) > 3 and all(type(v) is np.ndarray for v in vectors[:n]):
+    if len(indices) > 3 and (type(vectors) is np.ndarray
+                             or all(type(v) is np.ndarray for v in vectors[:n])):
         # NumPy: one matrix product (zeros included) instead of 2 m small array
         # operations; a high-order tableau's late stages combine ten or more vectors
-        stacked = np.array(vectors[:n])
+        stacked = vectors[:n] if type(vectors) is np.ndarray else np.array(vectors[:n])
         if stacked.ndim == 2:
             return coefficients[:n] @ stacked
         return (coefficients[:n] @ stacked.reshape(n, -1)).reshape(stacked.shape[1:])
@@ -295,6 +297,26 @@ def linear_combination(coefficients, vectors, indices):
     for j in indices[1:]:
         total = total + coefficients[j] * vectors[j]
     return total
+
+
+def stage_values(first, count):
+    """Where a step keeps its ``count`` stage values, ``first`` the first of them: a NumPy
+    array ``(count, *first.shape)`` filled row by row (:func:`store_stage`), which
+    :func:`linear_combination` combines by one matrix product without stacking them anew
+    at every stage; a list for JAX, whose traced values cannot be written in place."""
+    if type(first) is np.ndarray:
+        values = np.empty((count,) + first.shape)
+        values[0] = first
+        return values
+    return [first]
+
+
+def store_stage(values, i, value):
+    """Store stage ``i``'s ``value`` (the stages come in order) in :func:`stage_values`'s storage."""
+    if type(values) is np.ndarray:
+        values[i] = value
+    else:
+        values.append(value)
 
 
 def nonzero(row) -> tuple:

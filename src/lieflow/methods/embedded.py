@@ -39,16 +39,24 @@ def _fsal_tableau(scipy_method, name) -> ButcherTableau:
     return ButcherTableau(a, b, c, scipy_method.order, name)
 
 
-def scaled_error(system, e, y, y_new, rtol, atol):
+def scaled_error(system, e, y, y_new, rtol, atol, scale=None):
     """``velocity(e, y_new) / (atol + rtol max(|y|, |y_new|))``, elementwise.
 
     ``velocity(e, y)`` is the displacement of the point that the algebra error ``e``
     causes to first order (``hat(e) y`` for a left action), so ``rtol``/``atol`` keep
     SciPy's meaning for the entries of the state (matrix or vector). NumPy or JAX.
+    ``scale``, when given, is the denominator (:func:`error_scale`), for estimates that
+    measure more than one error of the same step.
     """
+    if scale is None:
+        scale = error_scale(y, y_new, rtol, atol)
+    return system.velocity(e, y_new) / scale
+
+
+def error_scale(y, y_new, rtol, atol):
+    """``atol + rtol max(|y|, |y_new|)``, elementwise: the tolerance of each entry."""
     xp = namespace(y, y_new)
-    delta = system.velocity(e, y_new)
-    return delta / (atol + rtol * xp.maximum(xp.abs(y), xp.abs(y_new)))
+    return atol + rtol * xp.maximum(xp.abs(y), xp.abs(y_new))
 
 
 def _rms(x):
@@ -80,6 +88,7 @@ class EmbeddedRKMK(RKMK):
     def __init__(self, tableau, error_weights, error_order, dense, dense_order, name):
         super().__init__(tableau, name=name)
         self.error_weights = np.asarray(error_weights, dtype=float)
+        self._error_nonzero = nonzero(self.error_weights)  # once, not at every step
         check_order_conditions(name + " (embedded)", tableau.a, tableau.b - self.error_weights, error_order)
         self.error_order = error_order
         self.dense_coefficients = np.asarray(dense, dtype=float)
@@ -91,7 +100,7 @@ class EmbeddedRKMK(RKMK):
 
     def step(self, system, t, y, h, f0=None):
         K, y_new, f_new = self.stage_derivatives(system, t, y, h, f0)
-        e = h * linear_combination(self.error_weights, K, nonzero(self.error_weights))
+        e = h * linear_combination(self.error_weights, K, self._error_nonzero)
         return StepResult(y_new, e, f_new, K)
 
     def error_norm(self, system, y, y_new, e, rtol, atol):
@@ -124,6 +133,7 @@ class EmbeddedDOP853(EmbeddedRKMK):
         tab = _fsal_tableau(DOP853, "dop853")
         RKMK.__init__(self, tab, name=name)
         self.e5, self.e3 = np.asarray(DOP853.E5), np.asarray(DOP853.E3)
+        self._e5_nonzero, self._e3_nonzero = nonzero(self.e5), nonzero(self.e3)
         check_order_conditions(name + " (5th-order embedded)", tab.a, tab.b - self.e5, 5)
         check_order_conditions(name + " (3rd-order embedded)", tab.a, tab.b - self.e3, 3)
         self.error_weights = self.e5
@@ -137,13 +147,14 @@ class EmbeddedDOP853(EmbeddedRKMK):
 
     def step(self, system, t, y, h, f0=None):
         K, y_new, f_new = self.stage_derivatives(system, t, y, h, f0)
-        e5 = h * linear_combination(self.e5, K, nonzero(self.e5))
-        e3 = h * linear_combination(self.e3, K, nonzero(self.e3))
+        e5 = h * linear_combination(self.e5, K, self._e5_nonzero)
+        e3 = h * linear_combination(self.e3, K, self._e3_nonzero)
         return StepResult(y_new, (e5, e3), f_new, K)
 
     def error_norm(self, system, y, y_new, e, rtol, atol):
-        s5 = scaled_error(system, e[0], y, y_new, rtol, atol)
-        s3 = scaled_error(system, e[1], y, y_new, rtol, atol)
+        scale = error_scale(y, y_new, rtol, atol)  # one tolerance for both estimates
+        s5 = scaled_error(system, e[0], y, y_new, rtol, atol, scale)
+        s3 = scaled_error(system, e[1], y, y_new, rtol, atol, scale)
         xp = namespace(s5)
         n5, n3 = xp.sum(s5**2), xp.sum(s3**2)
         zero = (n5 == 0.0) & (n3 == 0.0)  # a select, not an if, so that JAX can trace it

@@ -14,7 +14,8 @@ series the method truncates it at ``ad^(p-2)``, which keeps order ``p``
 
 from __future__ import annotations
 
-from .base import HermiteDense, Method, StepResult, linear_combination, nonzero
+from .base import (HermiteDense, Method, StepResult, linear_combination, nonzero, stage_values,
+                   store_stage)
 from .tableau import ButcherTableau
 
 
@@ -37,6 +38,7 @@ class RKMK(HermiteDense, Method):
         self.stages = tableau.stages
         self._rows = [nonzero(tableau.a[i]) for i in range(self.stages)]
         self._weights = nonzero(tableau.b)
+        self._nodes = [float(c) for c in tableau.c]  # Python floats: t + c h is float arithmetic
         moved = sum(1 for r in self._rows if r)
         self.fevals = self.stages
         self.exponentials = moved + 1
@@ -54,22 +56,24 @@ class RKMK(HermiteDense, Method):
         """One step's stage derivatives ``K_i`` in the algebra.
 
         ``f0``, if given, is ``xi(t, y)`` already known (first-same-as-last). Returns
-        ``(K, Y_s, F_s)``: the list of ``K_i``, and the last stage's point and
+        ``(K, Y_s, F_s)``: the ``K_i`` (a NumPy array ``(s, dim)`` or a list of JAX
+        arrays, :func:`~lieflow.methods.base.stage_values`), and the last stage's point and
         generator value (for FSAL tableaux ``Y_s`` is the new point ``y1``).
         """
-        a, c = self.tableau.a, self.tableau.c
+        a, c = self.tableau.a, self._nodes
         q = self._truncation(system)
-        K = []
-        for i, row in enumerate(self._rows):
+        Y, F = y, system.first(t, y, f0)
+        K = stage_values(F, self.stages)  # row 0 has no coefficients: K_1 = xi(t, y)
+        for i, row in enumerate(self._rows[1:], start=1):
             if not row:
                 Y = y
-                F = system.first(t, y, f0) if i == 0 else system.f(t + c[i] * h, y)
-                K.append(F)
+                F = system.f(t + c[i] * h, y)
+                store_stage(K, i, F)
                 continue
             U = h * linear_combination(a[i], K, row)
             Y = system.move(U, y)
             F = system.f(t + c[i] * h, Y)
-            K.append(system.dinv(U, F, q))
+            store_stage(K, i, system.dinv(U, F, q))
         return K, Y, F
 
     def step(self, system, t, y, h, f0=None):
