@@ -28,6 +28,14 @@ runs; process CPU time alongside, which other work on the machine inflates less)
    ``benchmarks._harness.jax_runtime`` sets
    ``XLA_FLAGS=--xla_force_host_platform_device_count=<cpus>`` before JAX starts.
 
+4. the compile cache (``lieflow.jax_runtime``): the compile time of the compiled ``rkmk87``
+   (adaptive) and ``rkmk4`` (fixed steps) solves of Example 23 in a first and a second
+   Python process sharing a fresh cache directory (first call minus a warm call, each
+   in its process), the cache hits JAX counted, and where the time of all of JAX's
+   compiles in the process went (``jax.monitoring``: tracing, lowering to HLO, XLA's
+   compile or the read from the cache). The cache skips only XLA's part: tracing and
+   lowering, which make the cache key, are paid in every process.
+
 Generators (both exactly Example 23's field):
 
 * ``literal``: ``lieflow.examples.example23.generator`` in ``jax.numpy`` (9 sines, two
@@ -51,7 +59,12 @@ minutes on 2 busy cores (under 2 with --quick).
 
 from __future__ import annotations
 
+import json
+import os
 import re
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -286,6 +299,56 @@ def ensembles(sizes):
                    ensemble("numpy", 100_000, sizes["numpy_big_steps"], 1)]
 
 
+#: One process of part 4: compile times (first call minus a warm one) and the cache hits
+CACHE_SCRIPT = r"""
+import json, time, jax
+jax.config.update("jax_enable_x64", True)
+hits, spent = [], {"trace": 0.0, "lower": 0.0, "backend": 0.0}
+jax.monitoring.register_event_listener(
+    lambda name, **kw: hits.append(name) if name.endswith("/cache_hits") else None)
+STAGES = {"/jax/core/compile/jaxpr_trace_duration": "trace",
+          "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+          "/jax/core/compile/backend_compile_duration": "backend"}
+def record(name, seconds, **kw):
+    if name in STAGES:
+        spent[STAGES[name]] += seconds
+jax.monitoring.register_event_duration_secs_listener(record)
+import lieflow as lf
+from lieflow.examples import example23 as ex
+out = {}
+for method, options in (("rkmk87", {"rtol": 1e-8, "atol": 1e-8}), ("rkmk4", {"h": 0.01})):
+    times = []
+    for _ in range(2):
+        start = time.perf_counter()
+        jax.block_until_ready(lf.solve(ex.generator, ex.Y0, (0.0, 1.0), method=method,
+                                       action=ex.ACTION, backend="jax", **options).y)
+        times.append(time.perf_counter() - start)
+    out[method] = times[0] - times[1]
+out["hits"] = len(hits)
+out.update({f"{k}_s": v for k, v in spent.items()})
+print(json.dumps(out))
+"""
+
+
+def compile_cache():
+    """Part 4: the solvers' compile times in a first and a second process on one cache."""
+    rows = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "LIEFLOW_JAX_CACHE": cache}
+        for process in ("first", "second"):
+            out = subprocess.run([sys.executable, "-c", CACHE_SCRIPT], env=env, capture_output=True,
+                                 text=True, timeout=600)
+            if out.returncode != 0:
+                raise RuntimeError(out.stderr[-2000:])
+            row = {"process": process, **json.loads(out.stdout.strip().splitlines()[-1])}
+            rows.append(row)
+            print(f"  {process:6s} process: compile rkmk87 {row['rkmk87']:.2f} s, rkmk4 "
+                  f"{row['rkmk4']:.2f} s; cache hits {row['hits']}; of all JAX's compiles there: "
+                  f"tracing {row['trace_s']:.2f} s, lowering {row['lower_s']:.2f} s, XLA (or the "
+                  f"cache) {row['backend_s']:.2f} s", flush=True)
+    return rows
+
+
 def fastest(rows, key):
     """The row of ``rows`` with the smallest ``key``."""
     return min(rows, key=lambda r: r[key])
@@ -349,7 +412,11 @@ def main(argv=None):
     wp_rows, wp = work_precision()
     print("3. ensembles, rkmk4 (save='final')")
     ens = ensembles(QUICK if args.quick else FULL)
+    print("4. the compile cache: the same solvers in a first and a second process")
+    cache = compile_cache()
     summary = summarise(single, wp, ens)
+    summary["compile_cache"] = {m: {"first_s": cache[0][m], "second_s": cache[1][m]}
+                                for m in ("rkmk87", "rkmk4")}
     summary["against_bare"] = {
         name: min((r for r in bare if r["loop"] == name), key=lambda r: r["cpu_ratio"])
         for name in ("rkmk4", "rk4", "rkmk4_opt")}
@@ -357,7 +424,7 @@ def main(argv=None):
         f"{name} {r['cpu_ratio']:.2f}x (unroll {r['unroll']}, {r['kernels']['total']:.0f} kernels)"
         for name, r in summary["against_bare"].items()) + " (targets: rkmk4 <= 2.5, rk4 <= 1.5)")
     print_summary(summary)
-    result = {"repeats": REPEATS, "against_bare": bare, "single": single, "work_precision": wp_rows, "ensembles": ens,
+    result = {"repeats": REPEATS, "against_bare": bare, "compile_cache": cache, "single": single, "work_precision": wp_rows, "ensembles": ens,
               "summary": summary}
     run.finish(result)
     return result

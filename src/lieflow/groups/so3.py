@@ -214,24 +214,33 @@ class _SO3(RotationAlgebra):
     # the entrywise arithmetic, and is kept. (The velocities hat(xi) g, written so, measured
     # no faster: the product is kept there.)
 
-    def left_exp(self, u, g):
+    def _entrywise(self, u, g):
+        """``(components of u, sin t/t, (1-cos t)/t^2)`` when ``exp(u)`` is to be applied to
+        ``g`` entrywise (JAX), None on NumPy."""
+        if type(u) is np.ndarray and type(g) is np.ndarray:  # NumPy: decided without a lookup
+            return None
         xp = namespace(u, g)
         if xp is np:
-            return super().left_exp(u, g)
+            return None
         u = components(u, xp)
-        s, a = angle_coefficients(dot_components(u, u))[:2]
+        return (u, *angle_coefficients(dot_components(u, u))[:2])
+
+    def left_exp(self, u, g):
+        entrywise = self._entrywise(u, g)
+        if entrywise is None:
+            return super().left_exp(u, g)
+        u, s, a = entrywise
         # exp(u) v = v + s u x v + a u x (u x v) on each column v
-        return from_columns([rodrigues_components(u, v, s, a) for v in columns(g)], xp)
+        return from_columns([rodrigues_components(u, v, s, a) for v in columns(g)], namespace(g, s))
 
     def right_exp(self, g, u):
-        xp = namespace(g, u)
-        if xp is np:
+        entrywise = self._entrywise(u, g)
+        if entrywise is None:
             return super().right_exp(g, u)
-        u = components(u, xp)
-        s, a = angle_coefficients(dot_components(u, u))[:2]
+        u, s, a = entrywise
         # row r of g exp(u) is (exp(u)^T r^T)^T = (exp(-u) r^T)^T
-        return assemble([e for r in rows(g) for e in rodrigues_components(u, r, -s, a)], xp,
-                        (3, 3))
+        return assemble([e for r in rows(g) for e in rodrigues_components(u, r, -s, a)],
+                        namespace(g, s), (3, 3))
 
     def log(self, R):
         xp = namespace(R)
