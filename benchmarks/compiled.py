@@ -53,8 +53,8 @@ Example 23), to show lieflow's own cost per trajectory-step; the rest is the fie
 mostly its float64 sines.
 
 Run ``python -m benchmarks.compiled [--quick]`` from the repository root; results go to
-``benchmarks/results/compiled.json`` (``--quick``: ``compiled_quick.json``). About 3
-minutes on 2 busy cores (under 2 with --quick).
+``benchmarks/results/compiled.json`` (``--quick``: ``compiled_quick.json``). About 5
+minutes on 2 busy cores (about 3.5 with --quick; parts 0 and 4 take about a minute each).
 """
 
 from __future__ import annotations
