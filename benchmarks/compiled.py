@@ -3,6 +3,15 @@
 Measured (``time.perf_counter`` after ``jax.block_until_ready``; best of ``REPEATS``
 runs; process CPU time alongside, which other work on the machine inflates less):
 
+0. lieflow's own cost per step against the bare loop (:func:`bare_loop`): a jitted
+   ``lax.scan`` that makes the 4 calls of Example 23's field of one rkmk4 step and nothing
+   else (rkmk4 with its arithmetic taken out: each stage's point is ``y`` plus a multiple
+   of ``hat`` of the previous stage's value, so that the calls are made in sequence, as in
+   the method). ``lf.integrate`` with ``rkmk4``, ``rk4`` and ``rkmk4_opt`` over the same
+   10^4 steps, for ``unroll`` 1, 2 and 4, timed round-robin with the bare loop; the ratio
+   of each step to the bare step (wall and CPU time), and the kernels XLA runs per step
+   (:func:`kernels_per_step`: ``fusion`` and ``dot`` instructions and ``copy``-es in the
+   compiled loop's body, divided by ``unroll``);
 1. single trajectory, ``rkmk4``, h = 1e-3 over t in [0, 10] (10^4 steps) with
    ``lf.integrate``: microseconds per step after compilation, and the
    compile time (first call minus a warm call) separately, for ``unroll`` 1, 2, 4 and for
@@ -18,6 +27,14 @@ runs; process CPU time alongside, which other work on the machine inflates less)
    same rows, 10^4 x 300 on all devices at best of 2, 10^5 x 100, NumPy 10^5 x 5.
    ``benchmarks._harness.jax_runtime`` sets
    ``XLA_FLAGS=--xla_force_host_platform_device_count=<cpus>`` before JAX starts.
+
+4. the compile cache (``lieflow.jax_runtime``): the compile time of the compiled ``rkmk87``
+   (adaptive) and ``rkmk4`` (fixed steps) solves of Example 23 in a first and a second
+   Python process sharing a fresh cache directory (first call minus a warm call, each
+   in its process), the cache hits JAX counted, and where the time of all of JAX's
+   compiles in the process went (``jax.monitoring``: tracing, lowering to HLO, XLA's
+   compile or the read from the cache). The cache skips only XLA's part: tracing and
+   lowering, which make the cache key, are paid in every process.
 
 Generators (both exactly Example 23's field):
 
@@ -36,12 +53,18 @@ Example 23), to show lieflow's own cost per trajectory-step; the rest is the fie
 mostly its float64 sines.
 
 Run ``python -m benchmarks.compiled [--quick]`` from the repository root; results go to
-``benchmarks/results/compiled.json`` (``--quick``: ``compiled_quick.json``). About 3
-minutes on 2 busy cores (under 2 with --quick).
+``benchmarks/results/compiled.json`` (``--quick``: ``compiled_quick.json``). About 5
+minutes on 2 busy cores (about 3.5 with --quick; parts 0 and 4 take about a minute each).
 """
 
 from __future__ import annotations
 
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -112,6 +135,84 @@ def fresh(gen):
         return gen(t, y)
 
     return generator
+
+
+def hat(k):
+    """``hat(k)`` for ``k`` ``(3,)`` in ``jax.numpy`` (the bare loop's own, not lieflow's)."""
+    return jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+
+
+#: The bare loop's stage points are ``y + EPS hat(K)``: the calls then depend on each other
+#: as in a step, while the state stays bounded over 10^4 steps (the field is not a rotation's
+#: velocity off SO(3), so a true step size would let it grow without bound)
+EPS = 1e-9
+
+
+def bare_loop(gen, n):
+    """A jitted ``(y0, t0, t1) -> y``: ``n`` steps of 4 calls of ``gen`` and nothing else
+    (no exponential, no ``dexpinv``, no time grid): the floor of a 4-stage step's cost."""
+    def run(y0, t0, t1):
+        h = (t1 - t0) / n
+
+        def body(y, k):
+            t = t0 + k * h
+            K1 = gen(t, y)
+            K2 = gen(t + 0.5 * h, y + EPS * hat(K1))
+            K3 = gen(t + 0.5 * h, y + EPS * hat(K2))
+            K4 = gen(t + h, y + EPS * hat(K3))
+            return y + EPS * hat(K4), None
+
+        return jax.lax.scan(body, y0, jnp.arange(n, dtype=float))[0]
+
+    return jax.jit(run)
+
+
+def kernels_per_step(fn, args, unroll):
+    """The kernels of one step in the compiled loop of ``fn(*args)``: the ``fusion``,
+    ``dot`` and ``copy`` instructions of the (first) ``while`` body of the optimised HLO,
+    divided by ``unroll``."""
+    text = jax.jit(fn).lower(*args).compile().as_text()
+    name = re.search(r"body=%?([\w.\-]+)", text).group(1)
+    start = text.index(f"\n%{name} ")
+    body = text[start:text.index("\n}", start)]
+    count = {op: len(re.findall(rf"= \S+ {op}\(", body)) / unroll for op in ("fusion", "dot", "copy")}
+    return {**count, "total": sum(count.values())}
+
+
+def overhead(repeats):
+    """Part 0: lieflow's compiled step against :func:`bare_loop`, per method and ``unroll``."""
+    n = 10_000
+    y0 = jnp.asarray(ex.Y0)
+    bare = bare_loop(literal, n)
+    rows = []
+    for unroll in (1, 2, 4):
+        jobs = {"bare": (lambda: bare(y0, 0.0, ex.T1), kernels_per_step(bare, (y0, 0.0, ex.T1), 1))}
+        for method in ("rkmk4", "rk4", "rkmk4_opt"):
+            def run(y, method=method):
+                return lf.integrate(literal, y, 0.0, ex.T1, n, method=method, action=ACTION,
+                                    unroll=unroll)
+
+            fn = jax.jit(run)  # what lf.integrate compiles, here with the HLO at hand
+            jobs[method] = (lambda fn=fn: fn(y0), kernels_per_step(run, (y0,), unroll))
+        best = {name: [np.inf, np.inf] for name in jobs}
+        for name, (call, _) in jobs.items():
+            jax.block_until_ready(call())  # compile
+        for _ in range(repeats):  # round-robin: a burst of load hits every job alike
+            for name, (call, _) in jobs.items():
+                wall, cpu, _ = timed(call, 1)
+                best[name] = [min(best[name][0], wall), min(best[name][1], cpu)]
+        for name, (call, kernels) in jobs.items():
+            rows.append({"loop": name, "unroll": unroll, "steps": n,
+                         "us_per_step": 1e6 * best[name][0] / n,
+                         "cpu_us_per_step": 1e6 * best[name][1] / n,
+                         "ratio": best[name][0] / best["bare"][0],
+                         "cpu_ratio": best[name][1] / best["bare"][1], "kernels": kernels})
+            r = rows[-1]
+            print(f"  unroll {unroll} {name:9s}: {r['us_per_step']:6.3f} us/step (cpu "
+                  f"{r['cpu_us_per_step']:.3f}), / bare {r['ratio']:.2f} (cpu {r['cpu_ratio']:.2f}); "
+                  f"kernels per step {kernels['fusion']:.0f} fusions + {kernels['dot']:.0f} dots + "
+                  f"{kernels['copy']:.1f} copies", flush=True)
+    return rows
 
 
 def single_trajectory():
@@ -198,6 +299,56 @@ def ensembles(sizes):
                    ensemble("numpy", 100_000, sizes["numpy_big_steps"], 1)]
 
 
+#: One process of part 4: compile times (first call minus a warm one) and the cache hits
+CACHE_SCRIPT = r"""
+import json, time, jax
+jax.config.update("jax_enable_x64", True)
+hits, spent = [], {"trace": 0.0, "lower": 0.0, "backend": 0.0}
+jax.monitoring.register_event_listener(
+    lambda name, **kw: hits.append(name) if name.endswith("/cache_hits") else None)
+STAGES = {"/jax/core/compile/jaxpr_trace_duration": "trace",
+          "/jax/core/compile/jaxpr_to_mlir_module_duration": "lower",
+          "/jax/core/compile/backend_compile_duration": "backend"}
+def record(name, seconds, **kw):
+    if name in STAGES:
+        spent[STAGES[name]] += seconds
+jax.monitoring.register_event_duration_secs_listener(record)
+import lieflow as lf
+from lieflow.examples import example23 as ex
+out = {}
+for method, options in (("rkmk87", {"rtol": 1e-8, "atol": 1e-8}), ("rkmk4", {"h": 0.01})):
+    times = []
+    for _ in range(2):
+        start = time.perf_counter()
+        jax.block_until_ready(lf.solve(ex.generator, ex.Y0, (0.0, 1.0), method=method,
+                                       action=ex.ACTION, backend="jax", **options).y)
+        times.append(time.perf_counter() - start)
+    out[method] = times[0] - times[1]
+out["hits"] = len(hits)
+out.update({f"{k}_s": v for k, v in spent.items()})
+print(json.dumps(out))
+"""
+
+
+def compile_cache():
+    """Part 4: the solvers' compile times in a first and a second process on one cache."""
+    rows = []
+    with tempfile.TemporaryDirectory() as cache:
+        env = {**os.environ, "LIEFLOW_JAX_CACHE": cache}
+        for process in ("first", "second"):
+            out = subprocess.run([sys.executable, "-c", CACHE_SCRIPT], env=env, capture_output=True,
+                                 text=True, timeout=600)
+            if out.returncode != 0:
+                raise RuntimeError(out.stderr[-2000:])
+            row = {"process": process, **json.loads(out.stdout.strip().splitlines()[-1])}
+            rows.append(row)
+            print(f"  {process:6s} process: compile rkmk87 {row['rkmk87']:.2f} s, rkmk4 "
+                  f"{row['rkmk4']:.2f} s; cache hits {row['hits']}; of all JAX's compiles there: "
+                  f"tracing {row['trace_s']:.2f} s, lowering {row['lower_s']:.2f} s, XLA (or the "
+                  f"cache) {row['backend_s']:.2f} s", flush=True)
+    return rows
+
+
 def fastest(rows, key):
     """The row of ``rows`` with the smallest ``key``."""
     return min(rows, key=lambda r: r[key])
@@ -253,15 +404,27 @@ def main(argv=None):
     info = machine(jax)
     run = Run("compiled", f"the compiled path: JAX {info['jax']} on {info['jax_devices']}, "
               f"{info['cpus']} CPUs", args.quick, info)
+    print("0. one trajectory against the bare loop (4 calls of the field per step)")
+    bare = overhead(REPEATS + 2 if args.quick else 3 * REPEATS)
     print("1. single trajectory, Example 23, rkmk4, 10^4 steps")
     single = single_trajectory()
     print("2. time to error 1e-8, compiled rkmk4_opt vs rk4 (unroll 2)")
     wp_rows, wp = work_precision()
     print("3. ensembles, rkmk4 (save='final')")
     ens = ensembles(QUICK if args.quick else FULL)
+    print("4. the compile cache: the same solvers in a first and a second process")
+    cache = compile_cache()
     summary = summarise(single, wp, ens)
+    summary["compile_cache"] = {m: {"first_s": cache[0][m], "second_s": cache[1][m]}
+                                for m in ("rkmk87", "rkmk4")}
+    summary["against_bare"] = {
+        name: min((r for r in bare if r["loop"] == name), key=lambda r: r["cpu_ratio"])
+        for name in ("rkmk4", "rk4", "rkmk4_opt")}
+    print("\nagainst the bare loop (best unroll, CPU time): " + ", ".join(
+        f"{name} {r['cpu_ratio']:.2f}x (unroll {r['unroll']}, {r['kernels']['total']:.0f} kernels)"
+        for name, r in summary["against_bare"].items()) + " (targets: rkmk4 <= 2.5, rk4 <= 1.5)")
     print_summary(summary)
-    result = {"repeats": REPEATS, "single": single, "work_precision": wp_rows, "ensembles": ens,
+    result = {"repeats": REPEATS, "against_bare": bare, "compile_cache": cache, "single": single, "work_precision": wp_rows, "ensembles": ens,
               "summary": summary}
     run.finish(result)
     return result
