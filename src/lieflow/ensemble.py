@@ -11,35 +11,45 @@ This module imports JAX only when ``backend="jax"`` is asked for.
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass, replace
+
 import numpy as np
 
+from . import chunking
 from . import jax_runtime as rt
 from .compiled import march
 from .grid import time_grid
 from .methods import GeneratorError, System
 from .outcomes import Outcome
 from .problem import bind
-from .result import EnsembleSolution
+from .result import EnsembleFailure, EnsembleSolution
 from .groups.base import default_tol
-from .validation import check_callable, check_not_traced, check_span, resolve_backend
+from .validation import (check_callable, check_count, check_not_traced, check_span,
+                         resolve_backend)
+
+#: Below this many trajectories per process, the NumPy backend stays in one process: a
+#: forked process costs about as much as a few hundred trajectory-steps.
+MIN_CHUNK = 256
 
 
 def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
                    args=None, backend="numpy", n_steps=None, save="all", args_axis=0,
                    check=True, tol=None, unroll=1, devices=None, points=None,
-                   block=64) -> EnsembleSolution:
+                   block=64, workers=None, chunk_size=None, client=None, reduce=None,
+                   store=None, progress=False, retries=2) -> EnsembleSolution:
     """Integrate ``N`` trajectories with fixed steps; the leading axis of ``y0s`` is ``N``.
 
     Parameters
     ----------
     generator : callable
         ``generator(t, y)`` or, with ``args``, ``generator(t, y, args)``. On the NumPy
-        backend it gets the whole batch ``y`` of shape ``(N, *point_shape)`` (and the
-        batched ``args``) and returns ``(N, dim)``; write it with ``...`` indexing
-        (``y[..., 2, 1]``, ``np.swapaxes(y, -1, -2)``). On the JAX backend it gets one
-        trajectory's point and parameters (``jax.vmap``), and must be traceable. A
-        generator written with :func:`lieflow.array_namespace` and ``...`` indexing serves
-        both.
+        backend it gets a batch ``y`` of shape ``(n, *point_shape)`` (all trajectories, or
+        one chunk's, with the matching rows of batched ``args``) and returns ``(n, dim)``;
+        write it with ``...`` indexing (``y[..., 2, 1]``, ``np.swapaxes(y, -1, -2)``). On
+        the JAX backend it gets one trajectory's point and parameters (``jax.vmap``), and
+        must be traceable. A generator written with :func:`lieflow.array_namespace` and
+        ``...`` indexing serves both.
     y0s : array_like of shape ``(N, *point_shape)``
         Initial values (leading axis = trajectories). To share one initial value among
         ``N`` parameter sets, pass ``np.broadcast_to(y0, (N,) + y0.shape)``.
@@ -52,11 +62,11 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         As for :func:`lieflow.solve` (embedded methods run at fixed steps here).
     args : pytree, optional
         Parameters: with ``args_axis=0`` every leaf has leading axis ``N`` (one set per
-        trajectory); with ``args_axis=None`` they are shared by all trajectories. On the
-        JAX backend ``args_axis`` may also be a pytree prefix of ``args``, as for
-        ``jax.vmap``'s ``in_axes``, and the generator sees one trajectory's parameters; on
-        the NumPy backend it gets ``args`` as given (batched leaves whole), alongside the
-        whole batch of points.
+        trajectory); with ``args_axis=None`` they are shared by all trajectories;
+        ``args_axis`` may also be a pytree prefix of ``args`` (dicts, lists, tuples), as
+        for ``jax.vmap``'s ``in_axes``. On the JAX backend the generator sees one
+        trajectory's parameters; on the NumPy backend it gets ``args`` with the batched
+        leaves cut to the trajectories of its batch.
     backend : {"numpy", "jax", None}
         None picks JAX when ``y0s`` is a JAX array (:func:`lieflow.validation.resolve_backend`).
     save : {"all", "final"}
@@ -73,21 +83,62 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         JAX only: steps per iteration of the compiled loop.
     devices : list of jax.Device, optional
         JAX only: the trajectories are split evenly over these (default: every local
-        device of the default backend; padded to a multiple of their number). JAX sees
-        a CPU as one device that runs on one core: to use ``k`` cores, start Python with
-        ``XLA_FLAGS=--xla_force_host_platform_device_count=k`` (2 on a 2-core machine
-        halves the time). Pass ``jax.devices()[:1]`` to keep everything on one device.
+        device of the default backend; padded to a multiple of their number). lieflow asks
+        JAX for one CPU device per core when it first imports it (opt out with
+        ``LIEFLOW_CPU_DEVICES=1`` or an ``XLA_FLAGS`` of your own:
+        :func:`lieflow.jax_runtime.load`); pass ``jax.devices()[:1]`` to keep everything
+        on one device.
     block : int
         JAX with ``save="final"``: each device integrates its trajectories in blocks of
         this many (all steps of one block, then the next), which keeps a block's arrays
         in cache (the default was the fastest measured on a CPU: ``benchmarks/README.md``).
         On a GPU pass a large value (e.g. ``block=N``) to keep the whole batch in flight.
+    workers : int, optional
+        On one machine, how many run at once: default every core. NumPy: processes forked
+        from this one, each solving chunks of the batch (from ``MIN_CHUNK = 256``
+        trajectories each; fewer trajectories stay in one process); JAX: the first
+        ``workers`` devices. ``workers=1``: one process, one device. The result's
+        ``workers`` says how many ran. Ignored with ``client``.
+    chunk_size : int, optional
+        Trajectories per chunk (default: the batch split evenly over the workers; with
+        ``client``, four chunks per worker thread). Each chunk is one batch; the states
+        do not depend on it (bit for bit on NumPy).
+    client : dask.distributed.Client or str, optional
+        Solve the chunks on this Dask cluster (an address ``"tcp://host:port"`` is
+        connected to and closed after); extra ``lieflow[dask]``. See
+        :func:`lieflow.distributed.executor`. The result holds NumPy arrays.
+    reduce : Reducer, optional
+        Instead of the states, a summary: ``reduce.chunk(sol, start)`` is applied to each
+        chunk's result where it was solved (``sol.t``, ``sol.y`` of that chunk, ``start``
+        the index of its first trajectory), and the partial results are folded with the
+        associative ``reduce.combine`` in chunk order, then ``reduce.finish``; the
+        result's ``reduced`` is that and its ``y`` is None. Ready reducers are in
+        :mod:`lieflow.reducers` (moments, extrema, histograms, crossing times). With
+        ``save="final"`` the reducer sees the initial and final states only.
+    store : str or path-like, optional
+        A folder where each finished chunk is saved (``.npz``); run again with the same
+        ``store`` and the chunks found there are read, not solved (resume an interrupted
+        run). A folder holding another run is refused.
+    progress : bool
+        A progress bar (tqdm) over the chunks.
+    retries : int
+        With ``client``: how many times Dask reruns a chunk whose task raised (a chunk on a
+        worker that died is rerun elsewhere by Dask in any case).
 
     Returns
     -------
     EnsembleSolution
         ``y.shape == (len(t), N) + point_shape``; NumPy arrays, or JAX arrays on the JAX
-        backend. ``nfev`` counts evaluations per trajectory.
+        backend in one chunk. ``nfev`` counts evaluations per trajectory; ``workers`` and
+        ``chunks`` say how it ran.
+
+    Notes
+    -----
+    A failure (the generator raised, or a trajectory became NaN/inf) ends the batch in
+    which it happened: in one chunk, the result keeps the steps before it (success=False,
+    the message names the time). In several chunks, each chunk runs to its own end: the
+    states of a chunk that ended early are NaN after its last finite step, and
+    ``failures`` lists its trajectories with the reason (never dropped silently).
     """
     check_not_traced(y0s, t_span, h, args)
     backend = resolve_backend(backend, y0s)
@@ -103,16 +154,148 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     if y0_np.ndim < 2:
         raise ValueError(f"y0s must have a leading trajectory axis, (N, *point_shape); got shape "
                          f"{y0_np.shape}")
-    if y0_np.shape[0] == 0:
+    n = y0_np.shape[0]
+    if n == 0:
         raise ValueError("y0s holds no trajectories (leading axis of length 0)")
     action, method, coords = bind(action, method, coordinates, batch_shape=y0_np.shape[:1])
     kind = _point_kind(action, y0_np, points)
     if check:
         _check_points(action, kind, y0_np, default_tol(y0s) if tol is None else tol)
+    if reduce is not None and not all(callable(getattr(reduce, name, None))
+                                      for name in ("chunk", "combine", "finish")):
+        raise TypeError("reduce must have the methods chunk(sol, start), combine(a, b) and "
+                        "finish(partial): see lieflow.reducers")
+    solver = ChunkSolver(generator=generator, t=t, method=method, action=action, coords=coords,
+                         kind=kind, args_axis=args_axis if args is not None else None, save=save,
+                         backend=backend, unroll=int(unroll), block=block, devices=None,
+                         reduce=reduce, to_numpy=client is not None)
+    if client is not None:
+        from .distributed import executor  # imports Dask
+
+        execute, workers, size = executor(client, n, chunk_size, retries)
+    else:
+        execute, workers, size = _local_plan(backend, n, workers, chunk_size, devices)
+        if backend == "jax":
+            solver = replace(solver, devices=_devices(devices, workers))
+    whole = y0s if backend == "jax" and size >= n else y0_np
+    tasks = [_task(whole, args, solver.args_axis, a, b, size if backend == "jax" else b - a)
+             for a, b in chunking.bounds(n, size)]
+    if store is not None:
+        store = chunking.Store(store, chunking.fingerprint(y0_np, *_leaves(args), t, method.name,
+                                                           backend, save, size, args_axis,
+                                                           type(reduce).__name__))
+    parts = chunking.run(solver, tasks, execute, store, progress)
+    return chunking.combine(parts, t, save, n, reduce, workers)
+
+
+def _local_plan(backend, n, workers, chunk_size, devices):
+    """``(execute, workers, chunk size)`` of a run on this machine (see :func:`solve_ensemble`)."""
+    if workers is not None:
+        workers = check_count(workers, "workers")
+    if chunk_size is not None:
+        chunk_size = check_count(chunk_size, "chunk_size")
     if backend == "jax":
-        return _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_axis,
-                             save, unroll, devices, block)
-    return _ensemble_numpy(generator, y0_np, t, method, action, coords, kind, args, save)
+        available = len(rt.load().local_devices() if devices is None else devices)
+        used = min(available if workers is None else min(workers, available), n)
+        return chunking.serial, used, chunk_size or n
+    cores = chunking.available_cores() if workers is None else workers
+    used = max(1, min(cores, n // MIN_CHUNK))
+    size = chunk_size or math.ceil(n / used)
+    used = min(used, math.ceil(n / size))
+    return chunking.local_executor(used), used, size
+
+
+def _devices(devices, workers):
+    """The JAX devices of a local run: the first ``workers`` of ``devices`` (default: the
+    local devices)."""
+    jax = rt.load()
+    return list(jax.local_devices() if devices is None else devices)[:workers]
+
+
+def _task(y0s, args, axis, start, stop, rows):
+    """The :class:`~lieflow.chunking.Task` of trajectories ``[start, stop)``: ``rows``
+    initial values and parameter sets, the last one repeated past ``stop`` (the JAX
+    backend pads every chunk to one size, so it compiles once)."""
+    index = np.minimum(np.arange(start, start + rows), stop - 1)
+    whole = rows == stop - start and start == 0 and stop == len(y0s)
+    take = slice(None) if whole else (slice(start, stop) if rows == stop - start else index)
+    return chunking.Task(start=start, stop=stop, y0=y0s[take], args=_take(args, axis, take))
+
+
+def _take(args, axis, index):
+    """``args`` with its batched leaves (trajectory axis ``axis``: an int, None, or a
+    pytree prefix of ``args``) cut to the trajectories ``index`` (a slice or indices)."""
+    if args is None or axis is None:
+        return args
+    if isinstance(axis, int):
+        if isinstance(args, dict):
+            return {k: _take(v, axis, index) for k, v in args.items()}
+        if isinstance(args, (list, tuple)):
+            return _rebuild(args, [_take(v, axis, index) for v in args])
+        leaf = args if hasattr(args, "shape") else np.asarray(args)
+        return leaf[(slice(None),) * axis + (index,)]
+    if isinstance(axis, dict) and isinstance(args, dict):
+        return {k: _take(v, axis.get(k), index) for k, v in args.items()}
+    if isinstance(axis, (list, tuple)) and isinstance(args, (list, tuple)) and len(axis) == len(args):
+        return _rebuild(args, [_take(v, ax, index) for v, ax in zip(args, axis)])
+    raise ValueError(f"args_axis={axis!r} is not an int, None or a pytree prefix of args")
+
+
+def _rebuild(seq, items):
+    """A list, tuple or namedtuple like ``seq`` holding ``items``."""
+    return type(seq)(*items) if hasattr(seq, "_fields") else type(seq)(items)
+
+
+def _leaves(args):
+    """The leaves of a pytree of dicts, lists and tuples (for the store's fingerprint)."""
+    if isinstance(args, dict):
+        return [leaf for v in args.values() for leaf in _leaves(v)]
+    if isinstance(args, (list, tuple)):
+        return [leaf for v in args for leaf in _leaves(v)]
+    return [] if args is None else [args]
+
+
+@dataclass(frozen=True, eq=False)
+class ChunkSolver:
+    """Everything of one :func:`solve_ensemble` run but its trajectories: ``solver(task)``
+    solves one :class:`~lieflow.chunking.Task` and returns its
+    :class:`~lieflow.result.EnsembleSolution` (indices in ``failures`` counted in the
+    whole ensemble; with ``reduce``, ``y`` None and ``reduced`` the chunk's partial
+    result). Picklable where the generator is, for a Dask worker."""
+
+    generator: object
+    t: np.ndarray
+    method: object
+    action: object
+    coords: object
+    kind: str
+    args_axis: object
+    save: str
+    backend: str
+    unroll: int
+    block: int
+    devices: object
+    reduce: object
+    to_numpy: bool
+
+    def __call__(self, task):
+        n = task.stop - task.start
+        if self.backend == "jax":
+            jax = rt.load(cpu_devices=1 if self.to_numpy else None)
+            sol = _ensemble_jax(self.generator, task.y0, self.t, self.method, self.action,
+                                self.coords, self.kind, task.args, self.args_axis, self.save,
+                                self.unroll, self.devices, self.block, n)
+            if self.to_numpy:
+                sol = replace(sol, t=np.asarray(sol.t), y=np.asarray(sol.y))
+        else:
+            sol = _ensemble_numpy(self.generator, task.y0, self.t, self.method, self.action,
+                                  self.coords, self.kind, task.args, self.save)
+        sol = replace(sol, failures=tuple(replace(f, indices=f.indices + task.start)
+                                          for f in sol.failures))
+        if self.reduce is None:
+            return sol
+        partial = self.reduce.chunk(sol, task.start) if sol.success else None
+        return replace(sol, y=None, reduced=partial)
 
 
 def _point_kind(action, y0s, points):
@@ -151,20 +334,24 @@ def _check_points(action, kind, y0s, tol):
                              "first, or pass check=False")
 
 
-def _ended(t, y, nfev, method, backend, outcome=Outcome.COMPLETED, **facts):
-    """The :class:`~lieflow.result.EnsembleSolution` of one run (its message says when the
-    JAX backend ran in float32)."""
+def _ended(t, y, nfev, method, backend, outcome=Outcome.COMPLETED, failed=None, **facts):
+    """The :class:`~lieflow.result.EnsembleSolution` of one batch (its message says when
+    the JAX backend ran in float32); ``failed``: the indices of the trajectories that did
+    not reach ``t1`` (default: all of them if the outcome is a failure)."""
     note = rt.precision_note(y) if backend == "jax" else ""
-    return EnsembleSolution(t=t, y=y, nfev=nfev, outcome=outcome,
-                            message=outcome.message(**facts) + note, method=method.name,
-                            backend=backend)
+    message = outcome.message(**facts) + note
+    if not outcome.success and failed is None:
+        failed = np.arange(y.shape[1])
+    failures = () if outcome.success else (EnsembleFailure(indices=failed, reason=message),)
+    return EnsembleSolution(t=t, y=y, nfev=nfev, outcome=outcome, message=message,
+                            method=method.name, backend=backend, failures=failures)
 
 
 def _nonfinite(finite, when):
     """The facts of :data:`~lieflow.outcomes.Outcome.TRAJECTORIES_NONFINITE` from the
     per-trajectory mask ``finite`` (``(N,)``)."""
     bad = np.flatnonzero(~finite)
-    return dict(count=bad.size, n=finite.size, index=int(bad[0]), when=when)
+    return dict(count=bad.size, n=finite.size, index=int(bad[0]), when=when, failed=bad)
 
 
 def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, save):
@@ -195,15 +382,18 @@ def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, save):
 
 
 def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_axis, save, unroll,
-                  devices, block):
-    """The trajectories vmapped and compiled, split over ``devices``, in blocks (``save="final"``)."""
+                  devices, block, n=None):
+    """The trajectories vmapped and compiled, split over ``devices``, in blocks
+    (``save="final"``); of the rows of ``y0s`` (and batched ``args``) the first ``n``
+    (default all) are the trajectories, the rest padding."""
     jax = rt.load()
     jnp = jax.numpy
     y0 = rt.float_array(y0s)
-    n, t_j = y0.shape[0], jnp.asarray(t)
+    rows, t_j = y0.shape[0], jnp.asarray(t)
+    n = rows if n is None else n
     if len(t) == 1:
-        return _ended(t_j, y0[None], 0, method, "jax", Outcome.NOTHING_TO_DO)
-    args_key, batched, shared = _split_args(jax, args, args_axis if args is not None else None, n)
+        return _ended(t_j, y0[None, :n], 0, method, "jax", Outcome.NOTHING_TO_DO)
+    args_key, batched, shared = _split_args(jax, args, args_axis if args is not None else None, rows)
     collect = save == "all"
     devices = list(jax.local_devices() if devices is None else devices)
     y0_run, batched, shared = _layout(jax, y0, batched, shared, devices, collect, block)
@@ -211,6 +401,7 @@ def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_ax
                     int(unroll), collect)
     out = run(y0_run, t_j, batched, shared)
     nfev = method.fevals * (len(t) - 1) + int(method.fsal)
+    y0 = y0[:n]
     if collect:
         return _collected(jnp.concatenate([y0[None], out[:, :n]]), t, nfev, method)
     out = out.reshape((-1,) + y0.shape[1:])[:n]

@@ -22,15 +22,30 @@ which may run inside the user's own ``jit``, keeps JAX's defaults.
 from __future__ import annotations
 
 import math
+import os
 
 from .actions import Action
 from .methods import System
 
 _modules = []
 
+#: The environment variable that sets how many CPU devices :func:`load` asks JAX for
+#: (``LIEFLOW_CPU_DEVICES=1``: one, JAX's own default); unset, one per core.
+CPU_DEVICES_ENV = "LIEFLOW_CPU_DEVICES"
 
-def load():
-    """The ``jax`` module, imported once; its configuration is left as the user set it."""
+
+def load(cpu_devices=None):
+    """The ``jax`` module, imported once; its configuration is left as the user set it,
+    except for the number of CPU devices, which only a first call can set.
+
+    JAX runs a CPU as one device on one core, and :func:`lieflow.solve_ensemble` splits
+    its trajectories over the devices: so that an ensemble uses every core without the
+    user knowing an XLA flag, the first call asks for ``cpu_devices`` CPU devices (default:
+    the environment variable :data:`CPU_DEVICES_ENV`, else one per core of
+    ``os.sched_getaffinity``). It does not when the user chose already (``XLA_FLAGS`` with
+    ``--xla_force_host_platform_device_count``, or ``jax_num_cpu_devices`` set), or when
+    JAX's backends started before lieflow loaded it: then :func:`cpu_devices_note` says so.
+    """
     if not _modules:
         try:
             import jax
@@ -38,7 +53,34 @@ def load():
             raise ImportError("the compiled path needs JAX: pip install 'lieflow[jax]' "
                               "(or pip install jax)") from err
         _modules.append(jax)
+        _ask_cpu_devices(jax, cpu_devices)
     return _modules[0]
+
+
+_device_notes = []
+
+
+def _ask_cpu_devices(jax, count):
+    """Set ``jax_num_cpu_devices`` to ``count`` (see :func:`load`) where it still can be."""
+    if count is None:
+        count = int(os.environ.get(CPU_DEVICES_ENV, 0)) or len(os.sched_getaffinity(0))
+    chosen = ("xla_force_host_platform_device_count" in os.environ.get("XLA_FLAGS", "")
+              or getattr(jax.config, "jax_num_cpu_devices", -1) != -1)
+    if chosen or count <= 1:
+        return
+    try:
+        jax.config.update("jax_num_cpu_devices", int(count))
+    except (RuntimeError, AttributeError) as err:  # backends already started; or an old JAX
+        _device_notes.append(f"JAX started before lieflow could ask for {count} CPU devices, so "
+                             f"it runs on {len(jax.local_devices())} ({type(err).__name__}); "
+                             f"import lieflow's compiled path first, or set XLA_FLAGS="
+                             f"--xla_force_host_platform_device_count={count} before starting "
+                             "Python")
+
+
+def cpu_devices_note() -> str:
+    """Why JAX runs on fewer CPU devices than cores, or ``""`` (see :func:`load`)."""
+    return _device_notes[0] if _device_notes else ""
 
 
 def setup(x64=True):

@@ -78,6 +78,22 @@ class Solution(Ended):
 
 
 @dataclass(frozen=True, kw_only=True)
+class EnsembleFailure:
+    """Trajectories of an ensemble that did not reach ``t1``, and why.
+
+    Attributes
+    ----------
+    indices : (m,) int array
+        Their indices in ``y0s`` (ascending).
+    reason : str
+        The message of the run that ended them (the time and what to do).
+    """
+
+    indices: Any
+    reason: str
+
+
+@dataclass(frozen=True, kw_only=True)
 class EnsembleSolution(Ended):
     """Result of :func:`lieflow.solve_ensemble`.
 
@@ -86,22 +102,37 @@ class EnsembleSolution(Ended):
     t : (K,) array
         Times of the stored states: every step (``save="all"``) or ``(t0, t_end)``
         (``save="final"``).
-    y : array of shape ``(K, N, *point_shape)``
-        States, time first, then trajectories.
+    y : array of shape ``(K, N, *point_shape)``, or None
+        States, time first, then trajectories; None with ``reduce``, whose result is
+        ``reduced`` instead.
     nfev : int
-        Generator evaluations per trajectory.
+        Generator evaluations per trajectory (of those that reached ``t1``).
     outcome : Outcome
     message : str
     method, backend : str
+    workers : int
+        How many ran the trajectories at once: processes (NumPy), devices (JAX) or the
+        Dask cluster's worker threads.
+    chunks : int
+        How many pieces the ensemble was solved in.
+    failures : tuple of EnsembleFailure
+        The trajectories that did not reach ``t1``, with the reason, none left out.
+    reduced : object
+        With ``reduce``: its ``finish`` of the combined chunks.
     success, status : bool, int
         As for :class:`Solution`: status 0 reached ``t1``; -1 failed (a trajectory
         became NaN/inf, or the generator raised): the steps before the failing one are
-        kept.
+        kept (see :func:`lieflow.solve_ensemble` for a run in several chunks).
     """
 
     backend: str = "numpy"
+    workers: int = 1
+    chunks: int = 1
+    failures: tuple = ()
+    reduced: Any = None
 
     def __repr__(self):
+        size = "reduced" if self.y is None else self.y.shape[1]
         return (f"EnsembleSolution(method={self.method!r}, backend={self.backend!r}, "
-                f"trajectories={self.y.shape[1]}, stored={len(self.t)}, success={self.success}, "
-                f"message={self.message!r})")
+                f"trajectories={size}, stored={len(self.t)}, workers={self.workers}, "
+                f"chunks={self.chunks}, success={self.success}, message={self.message!r})")

@@ -285,12 +285,14 @@ def linear_combination(coefficients, vectors, indices):
     """
     n = indices[-1] + 1
     if len(indices) > 3 and all(type(v) is np.ndarray for v in vectors[:n]):
-        # NumPy: one matrix product (zeros included) instead of 2 m small array
-        # operations; a high-order tableau's late stages combine ten or more vectors
+        # NumPy: two array operations (zeros included) instead of 2 m small ones; a
+        # high-order tableau's late stages combine ten or more vectors. A product and a
+        # sum down the first axis, not a BLAS matrix product: those add in an order that
+        # depends on an entry's position in the batch, and an ensemble's states must not
+        # depend on how its trajectories are split into chunks
         stacked = np.array(vectors[:n])
-        if stacked.ndim == 2:
-            return coefficients[:n] @ stacked
-        return (coefficients[:n] @ stacked.reshape(n, -1)).reshape(stacked.shape[1:])
+        column = np.reshape(coefficients[:n], (n,) + (1,) * (stacked.ndim - 1))
+        return (column * stacked).sum(axis=0)
     total = coefficients[indices[0]] * vectors[indices[0]]
     for j in indices[1:]:
         total = total + coefficients[j] * vectors[j]
