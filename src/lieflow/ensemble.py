@@ -334,10 +334,13 @@ def _check_points(action, kind, y0s, tol):
                              "first, or pass check=False")
 
 
-def _ended(t, y, nfev, method, backend, outcome=Outcome.COMPLETED, failed=None, **facts):
+def _ended(t, y, nfev, method, backend, outcome=Outcome.COMPLETED, facts=None):
     """The :class:`~lieflow.result.EnsembleSolution` of one batch (its message says when
-    the JAX backend ran in float32); ``failed``: the indices of the trajectories that did
-    not reach ``t1`` (default: all of them if the outcome is a failure)."""
+    the JAX backend ran in float32); ``facts`` make the outcome's message, and its
+    ``failed`` (default: every trajectory, for a failure) are the indices of the
+    trajectories that did not reach ``t1``."""
+    facts = dict(facts or {})
+    failed = facts.pop("failed", None)
     note = rt.precision_note(y) if backend == "jax" else ""
     message = outcome.message(**facts) + note
     if not outcome.success and failed is None:
@@ -378,7 +381,7 @@ def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, save):
         tt, yy = t[: done + 1], np.stack(ys)
     else:
         tt, yy = np.array([t[0], t[done]]), np.stack([y0, y])
-    return _ended(tt, yy, system.nfev, method, "numpy", outcome, **facts)
+    return _ended(tt, yy, system.nfev, method, "numpy", outcome, facts)
 
 
 def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_axis, save, unroll,
@@ -410,7 +413,7 @@ def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_ax
     if finite.all():
         return _ended(ends, ys, nfev, method, "jax")
     return _ended(ends, ys, nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE,
-                  **_nonfinite(finite, f"before t = {float(t[-1])!r} (save='all' locates the step)"))
+                  _nonfinite(finite, f"before t = {float(t[-1])!r} (save='all' locates the step)"))
 
 
 def _collected(ys, t, nfev, method):
@@ -424,7 +427,7 @@ def _collected(ys, t, nfev, method):
         return _ended(t_j, ys, nfev, method, "jax")
     k = int(np.argmin(ok))
     facts = _nonfinite(finite[k], f"in the step from t = {float(t[k - 1])!r} to {float(t[k])!r}")
-    return _ended(t_j[:k], ys[:k], nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE, **facts)
+    return _ended(t_j[:k], ys[:k], nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE, facts)
 
 
 def _layout(jax, y0, batched, shared, devices, collect, block):

@@ -1,0 +1,280 @@
+"""lieflow.solve_ensemble on Dask (client=), reductions, reproducible sampling, failures,
+resume; a LocalCluster of two worker processes on the loopback interface."""
+
+import os
+import signal
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import lieflow as lf
+from lieflow import reducers, sampling
+
+from test_ensemble import ACTION, ex23_batched, random_rotations
+
+distributed = pytest.importorskip("dask.distributed")
+cloudpickle = pytest.importorskip("cloudpickle")
+# the workers cannot import this test module: its functions travel by value
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+cloudpickle.register_pickle_by_value(sys.modules["test_ensemble"])
+
+N, STEPS = 150, 12
+
+
+def gained(t, y, gain):
+    """Example 23 times a per-trajectory gain: NumPy batches or one JAX trajectory."""
+    xp = lf.array_namespace(y, gain)
+    return xp.asarray(gain)[..., None] * ex23_batched(t, y)
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, processes=True, threads_per_worker=1,
+                                       host="127.0.0.1", dashboard_address=None)
+    with distributed.Client(cluster, timeout=60) as c:
+        yield c
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def problem():
+    return dict(generator=gained, y0s=random_rotations(N, seed=4), t_span=(0.0, 1.0),
+                n_steps=STEPS, action=ACTION, args=np.linspace(0.5, 1.5, N))
+
+
+@pytest.fixture(scope="module")
+def reference(problem):
+    return lf.solve_ensemble(**problem, workers=1)
+
+
+def test_dask_equals_the_in_process_run_bit_for_bit(client, problem, reference):
+    for size in (1, 37, N):  # chunk size changes no number
+        ens = lf.solve_ensemble(**problem, client=client, chunk_size=size)
+        assert ens.success and ens.workers == 2 and ens.chunks == -(-N // size)
+        np.testing.assert_array_equal(ens.t, reference.t)
+        np.testing.assert_array_equal(ens.y, reference.y)
+    final = lf.solve_ensemble(**problem, client=client, chunk_size=40, save="final")
+    np.testing.assert_array_equal(final.y[-1], reference.y[-1])
+    # an address string connects a client of its own (and closes it)
+    ens = lf.solve_ensemble(**problem, client=client.scheduler.address, chunk_size=50)
+    np.testing.assert_array_equal(ens.y, reference.y)
+
+
+def test_in_process_chunks_and_workers_change_no_number(problem, reference):
+    for workers, size in ((1, 7), (2, None), (2, 64), (3, 149)):
+        ens = lf.solve_ensemble(**problem, workers=workers, chunk_size=size)
+        np.testing.assert_array_equal(ens.y, reference.y)
+    # every method: a chunk of one trajectory equals its row of the whole batch
+    for method in ("rkmk6", "cf4", "cg3", "rkmk45", "rk4"):
+        whole = lf.solve_ensemble(**problem, method=method, workers=1, save="final")
+        split = lf.solve_ensemble(**problem, method=method, chunk_size=11, workers=1, save="final")
+        np.testing.assert_array_equal(split.y, whole.y)
+
+
+def test_reductions_equal_reducing_the_gathered_states(client, problem, reference):
+    final = reference.y[-1].reshape(N, -1)
+    crossing = reducers.CrossingTimes(lambda t, y: y[..., 0, 0] - 0.2)
+    hist = reducers.Histogram(lambda t, y: y[-1, :, 0, 0], np.linspace(-1, 1, 9))
+    extrema = reducers.Extrema(lambda t, y: y[-1, :, 2, 2])
+    kinds = {"moments": reducers.Moments(), "hist": hist, "extrema": extrema,
+             "crossing": crossing}
+    for name, reducer in kinds.items():
+        local = lf.solve_ensemble(**problem, chunk_size=23, reduce=reducer, workers=1)
+        dask = lf.solve_ensemble(**problem, chunk_size=23, reduce=reducer, client=client)
+        assert local.y is None and dask.y is None and local.chunks == 7
+        # the same chunks folded in the same order: the same numbers anywhere
+        for key in (local.reduced if isinstance(local.reduced, dict) else {"v": 0}):
+            a = local.reduced[key] if key != "v" else local.reduced
+            b = dask.reduced[key] if key != "v" else dask.reduced
+            np.testing.assert_array_equal(a, b)
+        r = local.reduced
+        if name == "moments":
+            assert r["count"] == N
+            # Chan's merge rounds differently from one pass: a few ulps of entries <= 1
+            np.testing.assert_allclose(r["mean"], final.mean(axis=0), rtol=0, atol=1e-15)
+            np.testing.assert_allclose(r["cov"], np.cov(final.T), rtol=0, atol=1e-15)
+        elif name == "hist":
+            x = reference.y[-1, :, 0, 0]
+            np.testing.assert_array_equal(r["counts"], np.histogram(x, hist.edges)[0])
+            assert r["below"] + r["above"] + r["counts"].sum() == N and r["nan"] == 0
+        elif name == "extrema":
+            x = reference.y[-1, :, 2, 2]
+            assert r["min"] == x.min() and r["argmin"] == np.argmin(x)
+            assert r["max"] == x.max() and r["argmax"] == np.argmax(x)
+        else:
+            np.testing.assert_array_equal(r, crossing.finish(crossing.chunk(reference, 0)))
+            g = reference.y[..., 0, 0] - 0.2
+            k = np.argmax((g[:-1] < 0) != (g[1:] < 0), axis=0)
+            crossed = ((g[:-1] < 0) != (g[1:] < 0)).any(axis=0)
+            assert np.isnan(r[~crossed]).all() and crossed.sum() > 10
+            # the interpolated time lies in the step where the sign changed
+            idx = np.flatnonzero(crossed)
+            assert np.all(reference.t[k[idx]] <= r[idx]) and np.all(r[idx] <= reference.t[k[idx] + 1])
+    # save="final" and reduce compose: the moments of the final states, none stored
+    fin = lf.solve_ensemble(**problem, save="final", reduce=reducers.Moments(), client=client,
+                            chunk_size=23)
+    np.testing.assert_array_equal(fin.reduced["mean"], lf.solve_ensemble(
+        **problem, chunk_size=23, reduce=reducers.Moments(), workers=1).reduced["mean"])
+
+
+def test_sampled_parameters_do_not_depend_on_the_chunking():
+    whole = sampling.normal(11, 0, 1000, size=(2, 3), stream=1)
+    for size in (1, 7, 333, 999):
+        parts = [sampling.normal(11, a, min(a + size, 1000), size=(2, 3), stream=1)
+                 for a in range(0, 1000, size)]
+        np.testing.assert_array_equal(np.concatenate(parts), whole)
+    # one trajectory alone, the last one
+    np.testing.assert_array_equal(sampling.normal(11, 999, 1000, size=(2, 3), stream=1), whole[-1:])
+    # another stream or seed: other numbers; the moments of N(0, 1) within 5 sigma
+    assert not np.any(sampling.normal(11, 0, 1000, (2, 3), stream=2) == whole)
+    assert not np.any(sampling.normal(12, 0, 1000, (2, 3), stream=1) == whole)
+    x = sampling.normal(3, 0, 10**5).ravel()
+    assert abs(x.mean()) < 5 / np.sqrt(x.size) and abs(x.var() - 1) < 5 * np.sqrt(2 / x.size)
+    u = sampling.uniform(3, 0, 10**5)
+    assert 0 < u.min() and u.max() < 1 and abs(u.mean() - 0.5) < 5 * np.sqrt(1 / 12 / u.size)
+    with pytest.raises(ValueError, match="seed"):
+        sampling.uniform(-1, 0, 3)
+
+
+def raising_gain(t, y, gain):
+    """Raises for the trajectories whose gain is in [1.0, 1.02) once t > 0.3."""
+    if t > 0.3 and np.any((gain >= 1.0) & (gain < 1.02)):
+        raise RuntimeError("rotor model out of range")
+    return gained(t, y, gain)
+
+
+def test_a_raising_chunk_is_reported_and_the_rest_completes(client, problem, reference):
+    bad = np.flatnonzero((problem["args"] >= 1.0) & (problem["args"] < 1.02))
+    assert bad.size >= 1 and bad.max() - bad.min() < 30  # all in one or two chunks of 30
+    for kw in (dict(client=client), dict(workers=1)):
+        ens = lf.solve_ensemble(**{**problem, "generator": raising_gain}, chunk_size=30, **kw)
+        assert not ens.success and ens.status == -1 and "rotor model out of range" in ens.message
+        lost = np.concatenate([f.indices for f in ens.failures])
+        chunks = np.unique(bad // 30)
+        np.testing.assert_array_equal(lost, np.concatenate([np.arange(30 * c, 30 * c + 30)
+                                                            for c in chunks]))
+        assert all("t = 0.33" in f.reason for f in ens.failures)  # the first step past 0.3
+        ok = np.setdiff1d(np.arange(N), lost)
+        np.testing.assert_array_equal(ens.y[:, ok], reference.y[:, ok])
+        # the failed chunks: their steps before the one that evaluated t > 0.3, then NaN
+        k = int(np.searchsorted(reference.t, 0.3))  # t[k] = 1/3 is that step's end
+        np.testing.assert_array_equal(ens.y[:k, lost], reference.y[:k, lost])
+        assert np.isnan(ens.y[k:, lost]).all()
+
+
+def slow_gained(t, y, gain):
+    time.sleep(0.01)
+    return gained(t, y, gain)
+
+
+@pytest.mark.slow
+def test_a_worker_killed_mid_run_loses_nothing(client, problem, reference):
+    pids = client.run(os.getpid)  # {address: pid} of the two workers
+    address = min(pids)
+    victim = pids[address]
+    killed = []
+
+    def kill():  # while the victim solves a chunk, a few into its share of ~2.5 s
+        deadline = time.perf_counter() + 60
+        while time.perf_counter() < deadline and not killed:
+            time.sleep(0.2)
+            if len(client.processing().get(address, ())) and time.perf_counter() - start > 1.0:
+                os.kill(victim, signal.SIGKILL)
+                killed.append(time.perf_counter())
+
+    killer = threading.Thread(target=kill)
+    start = time.perf_counter()
+    killer.start()
+    ens = lf.solve_ensemble(**{**problem, "generator": slow_gained}, client=client, chunk_size=15)
+    killer.join()
+    assert killed  # it died while solving a chunk
+    assert ens.success and ens.chunks == 10
+    np.testing.assert_array_equal(ens.y, reference.y)
+    client.wait_for_workers(2, timeout=60)  # the nanny restarted it, for the next tests
+    assert victim not in client.run(os.getpid).values()
+
+
+def test_store_resumes_from_the_chunks_finished(tmp_path, problem, reference):
+    first = lf.solve_ensemble(**problem, chunk_size=40, store=tmp_path, workers=1)
+    np.testing.assert_array_equal(first.y, reference.y)
+    files = sorted(tmp_path.glob("chunk_*.npz"))
+    assert len(files) == 4
+    files[2].unlink()  # as if interrupted before the third chunk was written
+    calls = []
+
+    def counting(t, y, gain):
+        calls.append(len(y))
+        return gained(t, y, gain)
+
+    again = lf.solve_ensemble(**{**problem, "generator": counting}, chunk_size=40, store=tmp_path,
+                              workers=1)
+    np.testing.assert_array_equal(again.y, reference.y)
+    assert set(calls) == {40}  # only the third chunk (trajectories 80 to 119) was solved
+    with pytest.raises(ValueError, match="another run"):
+        lf.solve_ensemble(**problem, chunk_size=30, store=tmp_path)
+
+
+def test_missing_dask_names_the_extra(monkeypatch, problem):
+    import builtins
+    real = builtins.__import__
+
+    def no_dask(name, *args, **kwargs):
+        if name.startswith("dask"):
+            raise ImportError("No module named 'dask'")
+        return real(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_dask)
+    with pytest.raises(ImportError, match=r"lieflow\[dask\]"):
+        lf.solve_ensemble(**problem, client="tcp://127.0.0.1:1")
+
+
+def test_bad_options(problem):
+    with pytest.raises(TypeError, match="reduce must have"):
+        lf.solve_ensemble(**problem, reduce=len)
+    with pytest.raises(ValueError, match="chunk_size"):
+        lf.solve_ensemble(**problem, chunk_size=0)
+    with pytest.raises(ValueError, match="workers"):
+        lf.solve_ensemble(**problem, workers=-2)
+    with pytest.raises(TypeError, match="dask.distributed.Client"):
+        lf.solve_ensemble(**problem, client=42)
+    with pytest.raises(ValueError, match="bins"):
+        reducers.Histogram(lambda t, y: y, [1.0, 0.0])
+
+
+# --- the JAX backend on Dask: compiled once per worker -------------------------------------
+
+class TraceCounter:
+    """``gained``, writing one line per call into ``folder/PID`` (JAX calls it only while
+    tracing, so the lines count compilations in each process)."""
+
+    def __init__(self, folder):
+        self.folder = str(folder)
+
+    def __call__(self, t, y, gain):
+        with open(os.path.join(self.folder, str(os.getpid())), "a") as f:
+            f.write("x\n")
+        return gained(t, y, gain)
+
+
+@pytest.mark.slow
+def test_jax_on_dask_compiles_once_per_worker(client, problem, reference, tmp_path):
+    pytest.importorskip("jax")
+    from lieflow import jax_runtime
+
+    client.run(jax_runtime.setup)  # float64 on the workers
+    here, there = tmp_path / "here", tmp_path / "there"
+    here.mkdir()
+    there.mkdir()
+    kw = {**problem, "backend": "jax", "save": "final"}
+    jax_runtime.setup()
+    lf.solve_ensemble(**{**kw, "generator": TraceCounter(here)}, chunk_size=N)
+    (per_compile,) = [len(p.read_text().split()) for p in here.iterdir()]
+    ens = lf.solve_ensemble(**{**kw, "generator": TraceCounter(there)}, client=client, chunk_size=20)
+    assert ens.success and ens.chunks == 8 and isinstance(ens.y, np.ndarray)
+    counts = [len(p.read_text().split()) for p in there.iterdir()]
+    assert counts and all(c == per_compile for c in counts), (counts, per_compile)
+    # float64 JAX against float64 NumPy: round-off of 12 steps on entries <= 1
+    np.testing.assert_allclose(ens.y[-1], reference.y[-1], rtol=0, atol=1e-13)
