@@ -278,3 +278,56 @@ def test_jax_on_dask_compiles_once_per_worker(client, problem, reference, tmp_pa
     assert counts and all(c == per_compile for c in counts), (counts, per_compile)
     # float64 JAX against float64 NumPy: round-off of 12 steps on entries <= 1
     np.testing.assert_allclose(ens.y[-1], reference.y[-1], rtol=0, atol=1e-13)
+
+
+# --- the dispersion study ------------------------------------------------------------------
+
+def test_dispersion_command_writes_its_figure_and_tables(tmp_path, capsys):
+    pytest.importorskip("matplotlib")
+    import json
+
+    from lieflow.cli import main
+    from lieflow.examples import dispersion
+
+    assert main(["simulate", "multirotor", "--monte-carlo", "12", "--t1", "0.5", "--h", "0.05",
+                 "--workers", "2", "--out", str(tmp_path), "--seed", "3"]) == 0
+    assert "12 flights" in capsys.readouterr().out
+    for name in ("dispersion.png", "dispersion_summary.csv", "dispersion.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    report = json.loads((tmp_path / "dispersion.json").read_text())
+    assert report["flights"] == 12 and report["failed"] == 0
+    # the table's numbers are the flights': the final altitudes against a one-by-one loop
+    rows = {r["quantity"]: r for r in report["summary"]}
+    p = dispersion.parameters(3, 0, 12)
+    ens = dispersion.fly(12, seed=3, t1=0.5, h=0.05, workers=1)
+    table = dispersion.flight_table(ens.t, ens.y)
+    assert rows["altitude (m)"]["mean"] == pytest.approx(table[:, 2].mean(), rel=1e-14)
+    first = lf.solve_second_order(lambda t, q, v: dispersion.accel(t, q, v, {k: x[0] for k, x in
+                                                                             p.items()}),
+                                  dispersion.BUNDLE.unpack(dispersion.initial_states(p))[0][0],
+                                  np.zeros(6), (0.0, 0.5), h=0.05, group=lf.SE3,
+                                  method="rkmk4_opt")
+    # one flight alone against its row of the batch: the same steps, to round-off
+    np.testing.assert_allclose(first.g[-1, :3, 3] * [1, 1, -1], table[0, :3], rtol=0, atol=1e-12)
+    # --monte-carlo is the multirotor's
+    with pytest.raises(SystemExit):
+        main(["simulate", "pendulum", "--monte-carlo", "3"])
+
+
+def test_dispersion_draws_do_not_depend_on_the_chunking():
+    from lieflow.examples import dispersion
+
+    whole = dispersion.parameters(5, 0, 40)
+    for a, b in ((0, 1), (7, 19), (39, 40)):
+        part = dispersion.parameters(5, a, b)
+        for key, value in whole.items():
+            np.testing.assert_array_equal(part[key], value[a:b])
+    # nominal parameters make the batched model the shipped multirotor, exactly
+    from lieflow.examples import multirotor as mr
+    nominal = {"mass": np.full(3, mr.MASS), "inertia": np.tile(mr.INERTIA_ROT, (3, 1)),
+               "thrust_gain": np.ones(3), "tilt": np.zeros((3, 3)), "wind": np.zeros((3, 3)),
+               "gust": np.zeros((3, 3)), "phase": np.zeros(3)}
+    rng = np.random.default_rng(1)
+    q, v = lf.SE3.exp(0.3 * rng.normal(size=(3, 6))), rng.normal(size=(3, 6))
+    np.testing.assert_array_equal(dispersion.accel(1.3, q, v, nominal),
+                                  np.stack([mr.accel(1.3, q[i], v[i]) for i in range(3)]))

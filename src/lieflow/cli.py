@@ -5,6 +5,7 @@ Subcommands::
     lieflow figure1 [--out DIR] [--quick]           the seed's Figure 1 on Example 23
     lieflow convergence PROBLEM [--methods M ...] [--out DIR]
     lieflow simulate EXAMPLE [--t1 T] [--method M] [--h H] [--plot FILE]
+    lieflow simulate multirotor --monte-carlo N [--scheduler ADDRESS] [--workers K] [--out DIR]
     lieflow methods                                  the table of methods
 
 The subcommands run what the example modules expose (:mod:`lieflow.examples.registry`):
@@ -23,7 +24,7 @@ from pathlib import Path
 
 from . import __version__
 from .examples import figure1
-from .examples.registry import SIMULATIONS, STUDIES
+from .examples.registry import MONTE_CARLO, SIMULATIONS, STUDIES
 from .examples.studies import METHODS as STUDY_METHODS
 from .examples.studies import report_convergence
 from .methods import METHODS, methods
@@ -97,6 +98,15 @@ def _cmd_convergence(args) -> None:
 
 def _cmd_simulate(args) -> None:
     options = {"t1": args.t1, "method": args.method, "h": args.h, "plot": args.plot}
+    if args.monte_carlo is not None:
+        if args.example not in MONTE_CARLO:
+            raise ValueError(f"--monte-carlo is a study of {', '.join(MONTE_CARLO)}, not of "
+                             f"{args.example}")
+        options.update(plot=None, out=args.out, seed=args.seed, scheduler=args.scheduler,
+                       workers=args.workers)
+        MONTE_CARLO[args.example](args.monte_carlo, **{k: v for k, v in options.items()
+                                                       if v is not None})
+        return
     SIMULATIONS[args.example](**{k: v for k, v in options.items() if v is not None})
 
 
@@ -152,7 +162,18 @@ def _add_simulate(sub, method_names) -> None:
                    help=f"integrator, one of: {', '.join(method_names)}")
     p.add_argument("--h", type=_positive, metavar="H", help="fixed step size")
     p.add_argument("--plot", metavar="FILE", help="write a figure of the run (e.g. run.png)")
-    p.set_defaults(run=_cmd_simulate, needs=lambda args: PLOTTING if args.plot else ())
+    p.add_argument("--monte-carlo", type=int, metavar="N",
+                   help=f"a dispersion study of N flights with sampled errors ({', '.join(MONTE_CARLO)})"
+                   ": figure, CSV and JSON in --out")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="with --monte-carlo: run on this Dask scheduler (extra lieflow[dask])")
+    p.add_argument("--workers", type=int, metavar="K",
+                   help="with --monte-carlo: processes on this machine (default: every core)")
+    p.add_argument("--seed", type=int, default=0, help="with --monte-carlo: of the draws (default 0)")
+    p.add_argument("--out", default=".", metavar="DIR",
+                   help="with --monte-carlo: folder for the outputs (default: .)")
+    p.set_defaults(run=_cmd_simulate,
+                   needs=lambda args: PLOTTING if args.plot or args.monte_carlo else ())
 
 
 def build_parser() -> argparse.ArgumentParser:

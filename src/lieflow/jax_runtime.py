@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import math
 import os
+import warnings
 
 from .actions import Action
 from .methods import System
@@ -44,7 +45,8 @@ def load(cpu_devices=None):
     the environment variable :data:`CPU_DEVICES_ENV`, else one per core of
     ``os.sched_getaffinity``). It does not when the user chose already (``XLA_FLAGS`` with
     ``--xla_force_host_platform_device_count``, or ``jax_num_cpu_devices`` set), or when
-    JAX's backends started before lieflow loaded it: then :func:`cpu_devices_note` says so.
+    JAX's backends started before lieflow loaded it: then a ``RuntimeWarning`` and
+    :func:`cpu_devices_note` say so.
     """
     if not _modules:
         try:
@@ -75,7 +77,8 @@ def _ask_cpu_devices(jax, count):
                              f"it runs on {len(jax.local_devices())} ({type(err).__name__}); "
                              f"import lieflow's compiled path first, or set XLA_FLAGS="
                              f"--xla_force_host_platform_device_count={count} before starting "
-                             "Python")
+                             f"Python ({CPU_DEVICES_ENV}=1 silences this)")
+        warnings.warn(_device_notes[0], RuntimeWarning, stacklevel=3)
 
 
 def cpu_devices_note() -> str:

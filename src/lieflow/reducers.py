@@ -145,7 +145,36 @@ class Histogram:
                 "above": int(partial[-2]), "nan": int(partial[-1])}
 
 
-class CrossingTimes:
+class Gather:
+    """A quantity of every trajectory, in trajectory order: ``(N,)`` or ``(N, d)``, small
+    next to the states it is computed from (e.g. final positions instead of poses and
+    velocities at every step).
+
+    Parameters
+    ----------
+    quantity : callable
+        ``quantity(t, y) -> (n,)`` or ``(n, d)``.
+
+    The partial is ``[(start, values)]``; ``combine`` joins the lists (associative), and
+    ``finish`` concatenates them sorted by ``start``.
+    """
+
+    def __init__(self, quantity):
+        self.quantity = quantity
+
+    def chunk(self, sol, start):
+        return [(start, _values(self.quantity, sol))]
+
+    @staticmethod
+    def combine(a, b):
+        return a + b
+
+    @staticmethod
+    def finish(partial):
+        return np.concatenate([values for _, values in sorted(partial, key=lambda p: p[0])])
+
+
+class CrossingTimes(Gather):
     """The first time each trajectory's scalar ``event(t, y)`` crosses zero, between
     stored steps by linear interpolation (store every step: ``save="all"``).
 
@@ -157,23 +186,22 @@ class CrossingTimes:
         Any crossing, rising only (negative to positive) or falling only, as in
         ``scipy.integrate.solve_ivp``.
 
-    The partial is ``[(start, times)]``; ``combine`` joins the lists (associative), and
-    ``finish`` gives the ``(N,)`` times in trajectory order, NaN where none crossed. It
-    holds one number per trajectory: small next to the states.
+    A :class:`Gather` of those times: ``finish`` gives them ``(N,)`` in trajectory
+    order, NaN where none crossed.
     """
 
     def __init__(self, event, direction=0):
         if direction not in (0, 1, -1):
             raise ValueError(f"direction must be 0, 1 or -1; got {direction!r}")
         self.event, self.direction = event, direction
+        super().__init__(self._times)
 
-    def chunk(self, sol, start):
-        t = np.asarray(sol.t)
-        g = np.asarray(self.event(t, np.asarray(sol.y)), dtype=float)
+    def _times(self, t, y):
+        g = np.asarray(self.event(t, y), dtype=float)
         if g.ndim != 2 or g.shape[0] != t.size:
             raise ValueError(f"event(t, y) must return (K, n) = ({t.size}, n); got {g.shape}")
         if t.size < 2:
-            return [(start, np.full(g.shape[1], np.nan))]
+            return np.full(g.shape[1], np.nan)
         a, b = g[:-1], g[1:]
         rising, falling = (a < 0) & (b >= 0), (a > 0) & (b <= 0)
         hit = {0: rising | falling, 1: rising, -1: falling}[self.direction]
@@ -182,12 +210,4 @@ class CrossingTimes:
         ga, gb = a[first, cols], b[first, cols]
         frac = np.where(gb != ga, ga / np.where(gb != ga, ga - gb, 1.0), 0.0)
         times = t[first] + frac * (t[first + 1] - t[first])
-        return [(start, np.where(hit.any(axis=0), times, np.nan))]
-
-    @staticmethod
-    def combine(a, b):
-        return a + b
-
-    @staticmethod
-    def finish(partial):
-        return np.concatenate([times for _, times in sorted(partial, key=lambda p: p[0])])
+        return np.where(hit.any(axis=0), times, np.nan)

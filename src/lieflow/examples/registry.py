@@ -3,11 +3,13 @@
 ``lieflow convergence PROBLEM`` runs ``STUDIES[PROBLEM]()`` (a
 :class:`lieflow.examples.studies.Study`); ``lieflow simulate EXAMPLE`` calls
 ``SIMULATIONS[EXAMPLE](t1=..., method=..., h=..., plot=...)`` with the options given
-(``spacecraft``: :func:`lieflow.examples.spacecraft.command`, its ``simulate`` on S^3).
+(``spacecraft``: :func:`lieflow.examples.spacecraft.command`, its ``simulate`` on S^3);
+``lieflow simulate EXAMPLE --monte-carlo N`` runs ``MONTE_CARLO[EXAMPLE](N, ...)``.
 """
 
 from __future__ import annotations
 
+from . import dispersion
 from . import (example23, free_rigid_body, heavy_top, multirotor, pendulum, pendulum2, rigid_body,
                spacecraft, suav)
 
@@ -22,3 +24,7 @@ SIMULATIONS = {"multirotor": multirotor.simulate, "suav": suav.simulate,
                "pendulum": pendulum.simulate, "rigid-body": rigid_body.simulate,
                "pendulum2": pendulum2.simulate, "heavy-top": heavy_top.simulate,
                "free-rigid-body": free_rigid_body.simulate, "spacecraft": spacecraft.command}
+
+#: ``{name: study}``: ``lieflow simulate NAME --monte-carlo N`` calls ``study(N, out=...,
+#: seed=..., scheduler=..., workers=..., t1=..., h=..., method=...)``.
+MONTE_CARLO = {"multirotor": dispersion.study}
