@@ -9,7 +9,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
-	$(PY) -m pip install --quiet -e ".[test,plot,jax,docs]"
+	$(PY) -m pip install --quiet -e ".[test,plot,jax,docs,dask]"
 	@# tests/test_docs.py looks at the built site in headless Chromium: install it where we
 	@# may (root with apt-get); otherwise that test skips and says why
 	-@command -v chromium >/dev/null 2>&1 || { [ "$$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1 \
@@ -29,6 +29,7 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.adaptive
 	$(PY) -m benchmarks.compiled
 	$(PY) -m benchmarks.attitude
+	$(PY) -m benchmarks.ensemble_scaling
 
 # the documentation site (docs/_build/html/index.html); warnings are errors
 docs: $(STAMP)

@@ -257,20 +257,38 @@ def test_jax_ensemble_split_over_two_cpu_devices():
 # --- every core by default ------------------------------------------------------------------
 
 
+def in_fresh_python(code, **env):
+    """Run ``code`` in a new Python (this test folder importable); its stdout."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu", **env,
+               PYTHONPATH=os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out
+
+
 @pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
 def test_default_uses_every_core_and_equals_one_core():
-    gains = np.linspace(0.5, 1.5, 600)
-    R0s = random_rotations(600, seed=8)
-    kw = dict(n_steps=8, action=ACTION, args=gains, method="rkmk6")
-    one = solve_ensemble(scaled, R0s, (0.0, 1.0), workers=1, **kw)
-    every = solve_ensemble(scaled, R0s, (0.0, 1.0), **kw)
-    assert one.workers == 1 and one.chunks == 1
-    assert every.workers == min(len(os.sched_getaffinity(0)), 600 // 256) >= 2
-    assert every.chunks == every.workers
-    np.testing.assert_array_equal(every.y, one.y)  # bit for bit
-    # a batch too small to be worth a process stays in one
-    assert solve_ensemble(scaled, R0s[:100], (0.0, 1.0), n_steps=8, action=ACTION,
-                          args=gains[:100]).workers == 1
+    # in a fresh Python: one that imported JAX (as this test session may have) does not fork
+    code = (
+        "import os, sys, numpy as np\n"
+        "from lieflow.ensemble import solve_ensemble\n"
+        "from test_ensemble import scaled, random_rotations, ACTION\n"
+        "gains, R0s = np.linspace(0.5, 1.5, 600), random_rotations(600, seed=8)\n"
+        "kw = dict(n_steps=8, action=ACTION, args=gains, method='rkmk6')\n"
+        "one = solve_ensemble(scaled, R0s, (0.0, 1.0), workers=1, **kw)\n"
+        "every = solve_ensemble(scaled, R0s, (0.0, 1.0), **kw)\n"
+        "assert one.workers == 1 and one.chunks == 1\n"
+        "assert every.workers == every.chunks == min(len(os.sched_getaffinity(0)), 600 // 256) >= 2\n"
+        "np.testing.assert_array_equal(every.y, one.y)  # bit for bit\n"
+        "# a batch too small to be worth a process stays in one\n"
+        "assert solve_ensemble(scaled, R0s[:100], (0, 1), n_steps=8, action=ACTION,"
+        " args=gains[:100]).workers == 1\n"
+        "import jax  # now forking is unsafe: one process, the same numbers\n"
+        "again = solve_ensemble(scaled, R0s, (0.0, 1.0), **kw)\n"
+        "assert again.workers == 1\n"
+        "np.testing.assert_array_equal(again.y, one.y)\n")
+    in_fresh_python(code)
 
 
 def test_jax_asks_for_a_cpu_device_per_core():
@@ -284,20 +302,13 @@ def test_jax_asks_for_a_cpu_device_per_core():
             "one = lf.solve_ensemble(ex23_batched, R0s, (0, 1), workers=1, **kw)\n"
             "np.testing.assert_allclose(np.asarray(e.y), np.asarray(one.y), rtol=0, atol=1e-13)\n"
             "print(len(jax.devices()), e.workers, one.workers, repr(jax_runtime.cpu_devices_note()))\n")
-    env = dict(os.environ, JAX_PLATFORMS="cpu",
-               PYTHONPATH=os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")]))
-    env.pop("XLA_FLAGS", None)
     cores = len(os.sched_getaffinity(0))
     for extra, devices in (({}, cores), ({"LIEFLOW_CPU_DEVICES": "1"}, 1)):
-        out = subprocess.run([sys.executable, "-c", code], env={**env, **extra}, capture_output=True,
-                             text=True, timeout=300)
-        assert out.returncode == 0, out.stderr[-3000:]
+        out = in_fresh_python(code, XLA_FLAGS="", **extra)
         assert out.stdout.split() == [str(devices), str(min(devices, 6)), "1", "''"]
     # JAX started before lieflow could ask: one device, said, no crash
     late = "import jax, jax.numpy as jnp; jnp.ones(1).block_until_ready()\n" + code
-    out = subprocess.run([sys.executable, "-c", late], env=env, capture_output=True, text=True,
-                         timeout=300)
-    assert out.returncode == 0, out.stderr[-3000:]
+    out = in_fresh_python(late, XLA_FLAGS="")
     if cores > 1:
         assert out.stdout.startswith("1 1 1 ") and "JAX started before lieflow" in out.stdout
         assert "RuntimeWarning" in out.stderr

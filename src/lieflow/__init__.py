@@ -15,10 +15,11 @@ from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, Extr
 from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
 from ._backend import namespace as array_namespace
 from .outcomes import Outcome
-from .result import EnsembleSolution, Solution
+from .result import EnsembleFailure, EnsembleSolution, Solution
 from .solve import solve
 from .compiled import integrate  # JAX is imported on the first call only
 from .ensemble import solve_ensemble
+from . import reducers, sampling  # solve_ensemble(reduce=...) and per-trajectory draws
 
 __version__ = "0.1.0"
 
@@ -27,6 +28,7 @@ __all__ = [
     "CayleyCoordinates", "ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman",
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
-    "integrate", "solve_ensemble", "EnsembleSolution", "Outcome",
+    "integrate", "solve_ensemble", "EnsembleSolution", "EnsembleFailure", "Outcome",
+    "reducers", "sampling",
     "array_namespace",
 ]

@@ -21,6 +21,7 @@ import json
 import multiprocessing
 import os
 import pickle
+import sys
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -107,6 +108,13 @@ def _solve_adopted(job):
     return j, _adopted[0](task)
 
 
+def forkable() -> bool:
+    """Whether this process can fork its workers: ``fork`` exists (not on Windows) and
+    no JAX runs here, whose threads make a forked child unsafe (it may inherit a lock
+    held by one of them; Python warns of it)."""
+    return "fork" in multiprocessing.get_all_start_methods() and "jax" not in sys.modules
+
+
 def local_executor(workers: int):
     """An executor of :func:`run` over ``workers`` processes forked from this one.
 
@@ -114,10 +122,10 @@ def local_executor(workers: int):
     closure as well) without pickling it; only the chunks' inputs and results travel.
     Processes, not threads: a step of a Lie group method is many small array operations,
     each too short to release Python's lock for long (threads measured slower than one
-    core; ``benchmarks/ensemble_scaling.py``). Where ``fork`` does not exist (Windows) the
-    chunks run one after the other.
+    core). Where this process cannot fork (:func:`forkable`), the chunks run one after
+    the other here.
     """
-    if workers <= 1 or "fork" not in multiprocessing.get_all_start_methods():
+    if workers <= 1 or not forkable():
         return serial
 
     def execute(solver, tasks):

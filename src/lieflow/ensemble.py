@@ -96,8 +96,9 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     workers : int, optional
         On one machine, how many run at once: default every core. NumPy: processes forked
         from this one, each solving chunks of the batch (from ``MIN_CHUNK = 256``
-        trajectories each; fewer trajectories stay in one process); JAX: the first
-        ``workers`` devices. ``workers=1``: one process, one device. The result's
+        trajectories each; fewer trajectories stay in one process), except in a process
+        that imported JAX, which cannot fork safely (there, ``backend="jax"`` uses every
+        core); JAX: the first ``workers`` devices. ``workers=1``: one process, one device. The result's
         ``workers`` says how many ran. Ignored with ``client``.
     chunk_size : int, optional
         Trajectories per chunk (default: the batch split evenly over the workers; with
@@ -198,8 +199,12 @@ def _local_plan(backend, n, workers, chunk_size, devices):
         available = len(rt.load().local_devices() if devices is None else devices)
         used = min(available if workers is None else min(workers, available), n)
         return chunking.serial, used, chunk_size or n
-    cores = chunking.available_cores() if workers is None else workers
-    used = max(1, min(cores, n // MIN_CHUNK))
+    if not chunking.forkable():
+        used = 1
+    elif workers is None:
+        used = max(1, min(chunking.available_cores(), n // MIN_CHUNK))
+    else:
+        used = workers
     size = chunk_size or math.ceil(n / used)
     used = min(used, math.ceil(n / size))
     return chunking.local_executor(used), used, size
