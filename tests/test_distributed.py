@@ -264,12 +264,11 @@ def test_jax_on_dask_compiles_once_per_worker(client, problem, reference, tmp_pa
     pytest.importorskip("jax")
     from lieflow import jax_runtime
 
-    client.run(jax_runtime.setup)  # float64 on the workers
     here, there = tmp_path / "here", tmp_path / "there"
     here.mkdir()
     there.mkdir()
     kw = {**problem, "backend": "jax", "save": "final"}
-    jax_runtime.setup()
+    jax_runtime.setup()  # float64 here, and so on the workers
     lf.solve_ensemble(**{**kw, "generator": TraceCounter(here)}, chunk_size=N)
     (per_compile,) = [len(p.read_text().split()) for p in here.iterdir()]
     ens = lf.solve_ensemble(**{**kw, "generator": TraceCounter(there)}, client=client, chunk_size=20)

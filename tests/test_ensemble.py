@@ -312,3 +312,16 @@ def test_jax_asks_for_a_cpu_device_per_core():
     if cores > 1:
         assert out.stdout.startswith("1 1 1 ") and "JAX started before lieflow" in out.stdout
         assert "RuntimeWarning" in out.stderr
+
+
+def test_jax_ensemble_in_chunks(jax):
+    gains = np.linspace(0.5, 1.5, 7)
+    R0s = random_rotations(7, seed=9)
+    kw = dict(n_steps=6, action=ACTION, args=gains, backend="jax")
+    whole = solve_ensemble(scaled, R0s, (0.0, 1.0), **kw)
+    for save in ("all", "final"):
+        split = solve_ensemble(scaled, R0s, (0.0, 1.0), chunk_size=3, save=save, **kw)
+        assert split.chunks == 3 and split.success and split.y.shape[1] == 7  # the last padded, cut
+        # XLA may vectorise a batch of 3 unlike one of 7: round-off of 6 steps, entries <= 1
+        np.testing.assert_allclose(np.asarray(split.y[-1]), np.asarray(whole.y[-1]), rtol=0,
+                                   atol=1e-14)

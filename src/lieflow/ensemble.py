@@ -169,7 +169,8 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     solver = ChunkSolver(generator=generator, t=t, method=method, action=action, coords=coords,
                          kind=kind, args_axis=args_axis if args is not None else None, save=save,
                          backend=backend, unroll=int(unroll), block=block, devices=None,
-                         reduce=reduce, to_numpy=client is not None)
+                         reduce=reduce, to_numpy=client is not None,
+                         x64=backend == "jax" and bool(rt.load().config.jax_enable_x64))
     if client is not None:
         from .distributed import executor  # imports Dask
 
@@ -266,7 +267,9 @@ class ChunkSolver:
     solves one :class:`~lieflow.chunking.Task` and returns its
     :class:`~lieflow.result.EnsembleSolution` (indices in ``failures`` counted in the
     whole ensemble; with ``reduce``, ``y`` None and ``reduced`` the chunk's partial
-    result). Picklable where the generator is, for a Dask worker."""
+    result). Picklable where the generator is, for a Dask worker; there (``to_numpy``) it
+    returns NumPy arrays, and JAX runs on one CPU device per worker thread and in float64
+    if the caller's JAX has x64 on (``x64``)."""
 
     generator: object
     t: np.ndarray
@@ -282,11 +285,15 @@ class ChunkSolver:
     devices: object
     reduce: object
     to_numpy: bool
+    x64: bool
 
     def __call__(self, task):
         n = task.stop - task.start
         if self.backend == "jax":
+            # on a Dask worker (to_numpy): one CPU device, and the caller's precision
             jax = rt.load(cpu_devices=1 if self.to_numpy else None)
+            if self.to_numpy and self.x64:
+                jax.config.update("jax_enable_x64", True)
             sol = _ensemble_jax(self.generator, task.y0, self.t, self.method, self.action,
                                 self.coords, self.kind, task.args, self.args_axis, self.save,
                                 self.unroll, self.devices, self.block, n)
