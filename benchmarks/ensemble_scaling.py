@@ -15,8 +15,9 @@ and gust wind), 10 s each at the fixed step h = 0.01 (1000 steps of ``rkmk4_opt`
    several chunk sizes: throughput against the in-process every-core figure (target:
    within 15% at a stated chunk size);
 4. the overhead per chunk: ``CHUNKS`` chunks of one trajectory and one step through the
-   cluster, wall time per chunk (the scheduler's and the transfers' cost, with next to no
-   work), and the chunk size at which it falls below 5% of the chunk's own time;
+   cluster against the same chunks one after the other in this process (each worker's
+   time per chunk beyond that work: the scheduler's and the transfers' cost), and the
+   chunk size at which it falls below 5% of the chunk's own time;
 5. a paper estimate, from those figures, of ``10^8`` flights on 100 nodes with as many
    cores as this machine: the hours taken, and the smallest chunk that keeps the one
    scheduler from being the bottleneck.
@@ -32,7 +33,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 
 import numpy as np
 
@@ -127,15 +127,18 @@ def cluster_part(size, repeats, chunks):
             r["equal_bit_for_bit"] = bool(np.array_equal(sol.y, ref.y))
             rows.append(r)
         m = chunks
-        start = time.perf_counter()
-        tiny = dispersion.fly(m, t1=H, h=H, client=client, chunk_size=1)
-        wall = time.perf_counter() - start
+        wall, _, tiny = best_of(lambda: dispersion.fly(m, t1=H, h=H, client=client, chunk_size=1),
+                                repeats)
         assert tiny.success and tiny.chunks == m
     cluster.close()
-    overhead = {"chunks": m, "wall": wall, "scheduler_seconds_per_chunk": wall / m,
-                "worker_seconds_per_chunk": 2 * wall / m}
-    print(f"  overhead: {m} chunks of one flight-step in {wall:.2f} s: {1e3 * wall / m:.2f} ms per "
-          f"chunk through the scheduler, {2e3 * wall / m:.2f} ms of each worker's time")
+    # the same chunks one after the other in this process: their own work
+    alone, _, _ = best_of(lambda: dispersion.fly(m, t1=H, h=H, workers=1, chunk_size=1), repeats)
+    per_chunk = max(2 * wall / m - alone / m, 0.0)
+    overhead = {"chunks": m, "cluster_wall": wall, "in_process_wall": alone,
+                "scheduler_seconds_per_chunk": wall / m, "worker_seconds_per_chunk": per_chunk}
+    print(f"  overhead: {m} chunks of one flight-step in {wall:.2f} s on the cluster, {alone:.2f} s "
+          f"one after the other here: {1e3 * per_chunk:.2f} ms per chunk of a worker's time "
+          f"beyond the step, {1e3 * wall / m:.2f} ms per chunk through the scheduler")
     return rows, overhead
 
 

@@ -90,8 +90,9 @@ def executor(client, n, chunk_size=None, retries=2):
             held = client.scatter(solver, broadcast=True, hash=False)
             futures = {client.submit(_solve, held, task, retries=retries, pure=False): j
                        for j, task in enumerate(tasks)}
-            for future in distributed.as_completed(futures):
-                yield futures[future], future.result()
+            # results fetched as they finish, several per round trip
+            for future, result in distributed.as_completed(futures, with_results=True):
+                yield futures[future], result
                 future.release()
         finally:
             if owned:
