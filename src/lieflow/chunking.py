@@ -230,7 +230,7 @@ def combine(parts, t, save, n, reduce=None, workers=1) -> EnsembleSolution:
         reduced = reduce.finish(functools.reduce(reduce.combine, done)) if done else None
     if len(parts) == 1:
         return replace(parts[0], workers=workers, reduced=reduced)
-    grid = t if save == "all" else np.array([t[0], t[-1]])
+    grid = t if save == "all" or len(t) == 1 else np.array([t[0], t[-1]])
     y = None if reduce is not None else np.concatenate([_on_grid(p, len(grid)) for p in parts],
                                                       axis=1)
     if first_bad is None:
