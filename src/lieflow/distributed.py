@@ -76,11 +76,12 @@ def executor(client, n, chunk_size=None, retries=2):
     """
     from .validation import check_count
 
+    if chunk_size is not None:
+        chunk_size = check_count(chunk_size, "chunk_size")
+    retries = int(retries)
     client, owned = connect(client)
     workers = threads(client)
-    size = check_count(chunk_size, "chunk_size") if chunk_size is not None \
-        else max(1, math.ceil(n / (4 * workers)))
-    retries = int(retries)
+    size = chunk_size or max(1, math.ceil(n / (4 * workers)))
 
     def execute(solver, tasks):
         distributed = _dask()

@@ -46,12 +46,12 @@ class Moments:
     ``mean = mean_a + delta n_b / n`` and ``M2 = M2_a + M2_b + delta delta^T n_a n_b / n``
     (exact in exact arithmetic, stable in floating point).
 
+    ``finish`` gives ``{"count", "mean" (d,), "cov" (d, d), ddof = 1}``.
+
     Parameters
     ----------
     quantity : callable, optional
         ``quantity(t, y) -> (n,)`` or ``(n, d)``; default :func:`final_state`.
-
-    ``finish`` gives ``{"count", "mean" (d,), "cov" (d, d), ddof = 1}``.
     """
 
     def __init__(self, quantity=final_state):
@@ -81,13 +81,13 @@ class Extrema:
     """Smallest and largest value of a quantity over the trajectories, per component, and
     the index of the trajectory that has it (the first such, on ties).
 
+    ``finish`` gives ``{"min", "argmin", "max", "argmax"}``, each ``(d,)`` (or scalars
+    for a scalar quantity).
+
     Parameters
     ----------
     quantity : callable
         ``quantity(t, y) -> (n,)`` or ``(n, d)``.
-
-    ``finish`` gives ``{"min", "argmin", "max", "argmax"}``, each ``(d,)`` (or scalars
-    for a scalar quantity).
     """
 
     def __init__(self, quantity):
@@ -113,6 +113,8 @@ class Extrema:
 class Histogram:
     """Counts of a scalar quantity in fixed bins (the same for every chunk, so counts add).
 
+    ``finish`` gives ``{"edges", "counts", "below", "above", "nan"}``.
+
     Parameters
     ----------
     quantity : callable
@@ -120,8 +122,6 @@ class Histogram:
     bins : array_like
         Bin edges, increasing (``numpy.histogram``'s: the last bin closed). Values
         outside, and NaN, are counted in ``"below"``, ``"above"`` and ``"nan"``.
-
-    ``finish`` gives ``{"edges", "counts", "below", "above", "nan"}``.
     """
 
     def __init__(self, quantity, bins):
@@ -150,13 +150,13 @@ class Gather:
     next to the states it is computed from (e.g. final positions instead of poses and
     velocities at every step).
 
+    The partial is ``[(start, values)]``; ``combine`` joins the lists (associative), and
+    ``finish`` concatenates them sorted by ``start``.
+
     Parameters
     ----------
     quantity : callable
         ``quantity(t, y) -> (n,)`` or ``(n, d)``.
-
-    The partial is ``[(start, values)]``; ``combine`` joins the lists (associative), and
-    ``finish`` concatenates them sorted by ``start``.
     """
 
     def __init__(self, quantity):
@@ -178,6 +178,9 @@ class CrossingTimes(Gather):
     """The first time each trajectory's scalar ``event(t, y)`` crosses zero, between
     stored steps by linear interpolation (store every step: ``save="all"``).
 
+    A :class:`Gather` of those times: ``finish`` gives them ``(N,)`` in trajectory
+    order, NaN where none crossed.
+
     Parameters
     ----------
     event : callable
@@ -185,9 +188,6 @@ class CrossingTimes(Gather):
     direction : {0, 1, -1}
         Any crossing, rising only (negative to positive) or falling only, as in
         ``scipy.integrate.solve_ivp``.
-
-    A :class:`Gather` of those times: ``finish`` gives them ``(N,)`` in trajectory
-    order, NaN where none crossed.
     """
 
     def __init__(self, event, direction=0):
