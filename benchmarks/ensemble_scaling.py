@@ -7,7 +7,9 @@ and gust wind), 10 s each at the fixed step h = 0.01 (1000 steps of ``rkmk4_opt`
 ``REPEATS``):
 
 1. in-process, NumPy: trajectory-steps per second on one core (``workers=1``) and on
-   every core (the default), and the ratio (target >= 1.8 on 2 cores);
+   every core (the default: forked processes), and the ratio (target >= 1.8 on 2
+   cores); and, as the peer that processes were chosen over, two threads each solving
+   half the flights;
 2. in-process, JAX (float64, one CPU device per core, set by
    ``benchmarks._harness.jax_runtime``): one device (``workers=1``) against all, after
    a compiling call (run last: a process that imported JAX does not fork NumPy workers);
@@ -33,6 +35,8 @@ from __future__ import annotations
 
 import math
 import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import replace
 
 import numpy as np
 
@@ -94,6 +98,19 @@ def numpy_part(size, repeats):
     sa, every = timed_flights(n, repeats)
     rows["numpy_all_cores"] = row("numpy, every core (default)", n, sa, every)
     rows["numpy_equal_bit_for_bit"] = bool(np.array_equal(one.y, every.y))
+    # the alternative to processes: the same two halves in two threads of this process
+    halves = [(0, n // 2), (n // 2, n)]
+
+    def threaded():
+        with ThreadPoolExecutor(len(halves)) as pool:
+            parts = list(pool.map(lambda ab: dispersion.fly(ab[1] - ab[0], t1=T1, h=H, workers=1,
+                                                            start=ab[0]), halves))
+        return replace(parts[0], y=np.concatenate([p.y for p in parts], axis=1), workers=2,
+                       chunks=2)
+
+    st, _, threads = best_of(threaded, repeats)
+    rows["numpy_two_threads"] = row("numpy, two threads (not used)", n, st, threads)
+    rows["numpy_threads_equal_bit_for_bit"] = bool(np.array_equal(one.y, threads.y))
     return rows
 
 

@@ -291,25 +291,34 @@ def test_default_uses_every_core_and_equals_one_core():
     in_fresh_python(code)
 
 
+JAX_DEVICES_CODE = (
+    "import os, numpy as np, lieflow as lf, warnings\n"
+    "from lieflow import jax_runtime; jax = jax_runtime.setup()\n"
+    "from test_ensemble import ex23_batched\n"
+    "R0s = lf.SO3.exp(np.random.default_rng(0).normal(size=(6, 3)))\n"
+    "kw = dict(n_steps=5, action=lf.LeftAction(lf.SO3), backend='jax', save='final')\n"
+    "e = lf.solve_ensemble(ex23_batched, R0s, (0, 1), **kw)\n"
+    "one = lf.solve_ensemble(ex23_batched, R0s, (0, 1), workers=1, **kw)\n"
+    "np.testing.assert_allclose(np.asarray(e.y), np.asarray(one.y), rtol=0, atol=1e-13)\n"
+    "print(len(jax.devices()), e.workers, one.workers, repr(jax_runtime.cpu_devices_note()))\n")
+
+
 def test_jax_asks_for_a_cpu_device_per_core():
     pytest.importorskip("jax")
-    code = ("import os, numpy as np, lieflow as lf, warnings\n"
-            "from lieflow import jax_runtime; jax = jax_runtime.setup()\n"
-            "from test_ensemble import ex23_batched\n"
-            "R0s = lf.SO3.exp(np.random.default_rng(0).normal(size=(6, 3)))\n"
-            "kw = dict(n_steps=5, action=lf.LeftAction(lf.SO3), backend='jax', save='final')\n"
-            "e = lf.solve_ensemble(ex23_batched, R0s, (0, 1), **kw)\n"
-            "one = lf.solve_ensemble(ex23_batched, R0s, (0, 1), workers=1, **kw)\n"
-            "np.testing.assert_allclose(np.asarray(e.y), np.asarray(one.y), rtol=0, atol=1e-13)\n"
-            "print(len(jax.devices()), e.workers, one.workers, repr(jax_runtime.cpu_devices_note()))\n")
     cores = len(os.sched_getaffinity(0))
-    for extra, devices in (({}, cores), ({"LIEFLOW_CPU_DEVICES": "1"}, 1)):
-        out = in_fresh_python(code, XLA_FLAGS="", **extra)
-        assert out.stdout.split() == [str(devices), str(min(devices, 6)), "1", "''"]
+    out = in_fresh_python(JAX_DEVICES_CODE, XLA_FLAGS="")
+    assert out.stdout.split() == [str(cores), str(min(cores, 6)), "1", "''"]
+
+
+@pytest.mark.slow
+def test_jax_cpu_devices_opt_out_and_too_late():
+    pytest.importorskip("jax")
+    out = in_fresh_python(JAX_DEVICES_CODE, XLA_FLAGS="", LIEFLOW_CPU_DEVICES="1")
+    assert out.stdout.split() == ["1", "1", "1", "''"]
     # JAX started before lieflow could ask: one device, said, no crash
-    late = "import jax, jax.numpy as jnp; jnp.ones(1).block_until_ready()\n" + code
+    late = "import jax, jax.numpy as jnp; jnp.ones(1).block_until_ready()\n" + JAX_DEVICES_CODE
     out = in_fresh_python(late, XLA_FLAGS="")
-    if cores > 1:
+    if len(os.sched_getaffinity(0)) > 1:
         assert out.stdout.startswith("1 1 1 ") and "JAX started before lieflow" in out.stdout
         assert "RuntimeWarning" in out.stderr
 
