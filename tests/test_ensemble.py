@@ -252,3 +252,85 @@ def test_jax_ensemble_split_over_two_cpu_devices():
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
+
+
+# --- every core by default ------------------------------------------------------------------
+
+
+def in_fresh_python(code, **env):
+    """Run ``code`` in a new Python (this test folder importable); its stdout."""
+    env = dict(os.environ, JAX_PLATFORMS="cpu", **env,
+               PYTHONPATH=os.pathsep.join([os.path.dirname(__file__), os.environ.get("PYTHONPATH", "")]))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    return out
+
+
+@pytest.mark.skipif(len(os.sched_getaffinity(0)) < 2, reason="needs two cores")
+def test_default_uses_every_core_and_equals_one_core():
+    # in a fresh Python: one that imported JAX (as this test session may have) does not fork
+    code = (
+        "import os, sys, numpy as np\n"
+        "from lieflow.ensemble import solve_ensemble\n"
+        "from test_ensemble import scaled, random_rotations, ACTION\n"
+        "gains, R0s = np.linspace(0.5, 1.5, 600), random_rotations(600, seed=8)\n"
+        "kw = dict(n_steps=8, action=ACTION, args=gains, method='rkmk6')\n"
+        "one = solve_ensemble(scaled, R0s, (0.0, 1.0), workers=1, **kw)\n"
+        "every = solve_ensemble(scaled, R0s, (0.0, 1.0), **kw)\n"
+        "assert one.workers == 1 and one.chunks == 1\n"
+        "assert every.workers == every.chunks == min(len(os.sched_getaffinity(0)), 600 // 256) >= 2\n"
+        "np.testing.assert_array_equal(every.y, one.y)  # bit for bit\n"
+        "# a batch too small to be worth a process stays in one\n"
+        "assert solve_ensemble(scaled, R0s[:100], (0, 1), n_steps=8, action=ACTION,"
+        " args=gains[:100]).workers == 1\n"
+        "import jax  # now forking is unsafe: one process, the same numbers\n"
+        "again = solve_ensemble(scaled, R0s, (0.0, 1.0), **kw)\n"
+        "assert again.workers == 1\n"
+        "np.testing.assert_array_equal(again.y, one.y)\n")
+    in_fresh_python(code)
+
+
+JAX_DEVICES_CODE = (
+    "import os, numpy as np, lieflow as lf, warnings\n"
+    "from lieflow import jax_runtime; jax = jax_runtime.setup()\n"
+    "from test_ensemble import ex23_batched\n"
+    "R0s = lf.SO3.exp(np.random.default_rng(0).normal(size=(6, 3)))\n"
+    "kw = dict(n_steps=5, action=lf.LeftAction(lf.SO3), backend='jax', save='final')\n"
+    "e = lf.solve_ensemble(ex23_batched, R0s, (0, 1), **kw)\n"
+    "one = lf.solve_ensemble(ex23_batched, R0s, (0, 1), workers=1, **kw)\n"
+    "np.testing.assert_allclose(np.asarray(e.y), np.asarray(one.y), rtol=0, atol=1e-13)\n"
+    "print(len(jax.devices()), e.workers, one.workers, repr(jax_runtime.cpu_devices_note()))\n")
+
+
+def test_jax_asks_for_a_cpu_device_per_core():
+    pytest.importorskip("jax")
+    cores = len(os.sched_getaffinity(0))
+    out = in_fresh_python(JAX_DEVICES_CODE, XLA_FLAGS="")
+    assert out.stdout.split() == [str(cores), str(min(cores, 6)), "1", "''"]
+
+
+@pytest.mark.slow
+def test_jax_cpu_devices_opt_out_and_too_late():
+    pytest.importorskip("jax")
+    out = in_fresh_python(JAX_DEVICES_CODE, XLA_FLAGS="", LIEFLOW_CPU_DEVICES="1")
+    assert out.stdout.split() == ["1", "1", "1", "''"]
+    # JAX started before lieflow could ask: one device, said, no crash
+    late = "import jax, jax.numpy as jnp; jnp.ones(1).block_until_ready()\n" + JAX_DEVICES_CODE
+    out = in_fresh_python(late, XLA_FLAGS="")
+    if len(os.sched_getaffinity(0)) > 1:
+        assert out.stdout.startswith("1 1 1 ") and "JAX started before lieflow" in out.stdout
+        assert "RuntimeWarning" in out.stderr
+
+
+def test_jax_ensemble_in_chunks(jax):
+    gains = np.linspace(0.5, 1.5, 7)
+    R0s = random_rotations(7, seed=9)
+    kw = dict(n_steps=6, action=ACTION, args=gains, backend="jax")
+    whole = solve_ensemble(scaled, R0s, (0.0, 1.0), **kw)
+    for save in ("all", "final"):
+        split = solve_ensemble(scaled, R0s, (0.0, 1.0), chunk_size=3, save=save, **kw)
+        assert split.chunks == 3 and split.success and split.y.shape[1] == 7  # the last padded, cut
+        # XLA may vectorise a batch of 3 unlike one of 7: round-off of 6 steps, entries <= 1
+        np.testing.assert_allclose(np.asarray(split.y[-1]), np.asarray(whole.y[-1]), rtol=0,
+                                   atol=1e-14)

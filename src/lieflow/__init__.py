@@ -15,10 +15,11 @@ from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, Extr
 from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
 from ._backend import namespace as array_namespace
 from .outcomes import Outcome
-from .result import EnsembleSolution, Linearization, Solution
+from .result import EnsembleFailure, EnsembleSolution, Linearization, Solution
 from .solve import solve
 from .compiled import integrate  # JAX is imported on the first call only
 from .ensemble import solve_ensemble
+from . import reducers, sampling  # solve_ensemble(reduce=...) and per-trajectory draws
 from .linearization import linearize, propagate_covariance
 from . import navigation  # strapdown inertial navigation on SE_2(3): lf.navigation.Strapdown
 
@@ -29,6 +30,7 @@ __all__ = [
     "CayleyCoordinates", "ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman",
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
     "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
-    "integrate", "solve_ensemble", "EnsembleSolution", "Outcome",
-    "array_namespace", "linearize", "propagate_covariance", "Linearization", "navigation",
+    "integrate", "solve_ensemble", "EnsembleSolution", "EnsembleFailure", "Outcome",
+    "reducers", "sampling", "array_namespace", "linearize", "propagate_covariance",
+    "Linearization", "navigation",
 ]

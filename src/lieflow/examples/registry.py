@@ -5,11 +5,13 @@
 ``SIMULATIONS[EXAMPLE](t1=..., method=..., h=..., plot=...)`` with the options given
 (``spacecraft``: :func:`lieflow.examples.spacecraft.command`, its ``simulate`` on S^3;
 ``imu``: :func:`lieflow.examples.imu.command`, ``h`` the IMU's sample interval, and with
-``plot=FILE`` the summary also goes to ``FILE`` with the suffixes ``.csv`` and ``.json``).
+``plot=FILE`` the summary also goes to ``FILE`` with the suffixes ``.csv`` and ``.json``);
+``lieflow simulate EXAMPLE --monte-carlo N`` runs ``MONTE_CARLO[EXAMPLE](N, ...)``.
 """
 
 from __future__ import annotations
 
+from . import dispersion
 from . import (example23, free_rigid_body, heavy_top, imu, multirotor, pendulum, pendulum2,
                rigid_body, spacecraft, suav)
 
@@ -25,3 +27,7 @@ SIMULATIONS = {"multirotor": multirotor.simulate, "suav": suav.simulate,
                "pendulum2": pendulum2.simulate, "heavy-top": heavy_top.simulate,
                "free-rigid-body": free_rigid_body.simulate, "spacecraft": spacecraft.command,
                "imu": imu.command}
+
+#: ``{name: study}``: ``lieflow simulate NAME --monte-carlo N`` calls ``study(N, out=...,
+#: seed=..., scheduler=..., workers=..., t1=..., h=..., method=...)``.
+MONTE_CARLO = {"multirotor": dispersion.study}
