@@ -390,3 +390,99 @@ def test_check_accepts_exp_and_names_the_defect(G):
         bad[..., -1, 0] = 0.1
         with pytest.raises(ValueError, match="row"):  # the homogeneous rows named
             G.check(bad)
+
+
+# ---- the tangent bundles G x| g from G's closed forms --------------------------------------
+# SemidirectProduct builds dexp = [[A, 0], [C, A]] and its block inverse from G's closed
+# forms and G.dexp_right_derivative (the corner C); the same group over the generic
+# MatrixGroup has no derivative and sums the series of its bracket instead: the reference.
+from lieflow.groups.semidirect import SemidirectProduct  # noqa: E402
+
+BUNDLE_BASES = [G for G in GROUPS if hasattr(G, "dexp_right_derivative")]
+BUNDLE_IDS = [G.name for G in BUNDLE_BASES]
+DERIVATIVE_COEFFICIENTS = {
+    "se3_c_prime": lambda t: (5 * t * mp.sin(t) - t**2 * mp.cos(t) - 8 * (1 - mp.cos(t)))
+    / (2 * t**6),
+    "se3_d_prime": lambda t: (t**2 * mp.sin(t) + 7 * t * mp.cos(t) + 8 * t - 15 * mp.sin(t))
+    / (2 * t**7),
+}
+
+
+def test_bundle_bases_are_the_rotation_and_rigid_groups():
+    # the closed forms cover what second-order systems use; a new one must be listed here
+    assert sorted(BUNDLE_IDS) == ["S3", "SE(3)", "SO(3)"]
+
+
+@pytest.mark.parametrize("name", sorted(DERIVATIVE_COEFFICIENTS))
+def test_derivative_coefficients_against_mpmath(name):
+    c = getattr(coef, name)
+    theta = np.concatenate([np.logspace(-12, np.log10(0.999 * c.switch), 200),
+                            c.switch * (1 + np.arange(-4, 5) * 2.0**-25),
+                            np.linspace(1.001 * c.switch, 6.0, 100), [0.0]])
+    theta2 = theta * theta
+    worst = 0.0
+    for t2, value, scalar in zip(theta2, c(theta2), [c(float(t2)) for t2 in theta2]):
+        # the mpmath closed forms cancel like t**6 and t**7: digits to spare for small t
+        with mp.workdps(40 + int(8 * max(0.0, -np.log10(max(t2, 1e-300)) / 2))):
+            exact = (c.exact_series[0] if t2 == 0.0
+                     else DERIVATIVE_COEFFICIENTS[name](mp.sqrt(mp.mpf(float(t2)))))
+            worst = max(worst, float(abs((mp.mpf(float(value)) - exact) / exact)),
+                        float(abs((mp.mpf(scalar) - exact) / exact)))
+    # measured 6.5e-16 and 7.5e-16 (the closed forms just above their switches, placed
+    # where each has lost no more than a few ulp; the series are good to 3e-16 below)
+    assert worst <= 1.5e-15
+
+
+@pytest.mark.parametrize("G", BUNDLE_BASES, ids=BUNDLE_IDS)
+def test_dexp_right_derivative_is_the_derivative_of_dexp(G):
+    u = cases(G, n_random=10)
+    rng = np.random.default_rng(21)
+    du, y = algebra(G, rng, (len(u),)), algebra(G, rng, (len(u),))
+    h = 1e-5
+    central = (G.dexp(u + h * du, y, "right") - G.dexp(u - h * du, y, "right")) / (2 * h)
+    # central differences: truncation h^2 |d^3 dexp| ~ 1e-10 and round-off eps/h ~ 2e-11
+    # (|u| <= 3.1, |du|, |y| ~ 1); measured 2.2e-10
+    assert err(central, G.dexp_right_derivative(u, du, y)) <= 2e-9
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", BUNDLE_BASES, ids=BUNDLE_IDS)
+def test_bundle_dexp_and_dexpinv_match_the_series(G, side):
+    closed = SemidirectProduct(G, side)
+    series = SemidirectProduct(GENERIC[G.name], side)
+    assert not hasattr(series.G, "dexp_right_derivative")
+    rng = np.random.default_rng(22)
+    v = cases(G)  # hostile and random angles in the G half
+    x = np.concatenate([v, algebra(G, rng, (len(v),))], axis=-1)
+    y = rng.normal(size=x.shape)
+    size = (1 + np.abs(x).max(axis=-1)) ** 2 * np.abs(y).max(axis=-1)
+    # both sum a handful of products of coefficients good to 1e-15: measured <= 1.3 ulp
+    # of (1 + |x|)^2 |y| (the series side uses G's closed dexpinv for A^-1)
+    assert np.all(np.abs(closed.dexp(x, y, side) - series.dexp(x, y, side)).max(axis=-1)
+                  <= 8 * EPS * size)
+    assert np.all(np.abs(closed.dexpinv(x, y, side) - series.dexpinv(x, y, side)).max(axis=-1)
+                  <= 8 * EPS * size)
+    # a batch equals the loop, bit for bit up to one ulp of a vectorised product
+    for f in (closed.dexp, closed.dexpinv):
+        one_by_one = np.array([f(xi, yi, side) for xi, yi in zip(x, y)])
+        assert err(f(x, y, side), one_by_one) <= EPS * np.abs(one_by_one).max()
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", BUNDLE_BASES, ids=BUNDLE_IDS)
+def test_bundle_dexp_is_the_derivative_of_its_exp(G, side):
+    T = SemidirectProduct(G, side)
+    rng = np.random.default_rng(23)
+    v = cases(G, n_random=4)
+    x = np.concatenate([v, algebra(G, rng, (len(v),))], axis=-1)
+    y = rng.normal(size=x.shape)
+    for xi, yi in zip(x, y):
+        # the complex step through expm of the faithful block matrix: limited by expm's
+        # own error (a few ulp of its entries, which are O(1 + |x|)^2 here)
+        X, Y = T.hat_matrix(xi), T.hat_matrix(yi)
+        g_inv = np.linalg.inv(scipy.linalg.expm(X))
+        derivative = scipy.linalg.expm(X + 1e-30j * Y).imag / 1e-30
+        expected = g_inv @ derivative if side == "left" else derivative @ g_inv
+        tol = 64 * EPS * (1 + np.abs(xi).max()) ** 2
+        assert err(expected, T.hat_matrix(T.dexp(xi, yi, side))) <= tol, xi
+        assert err(T.dexpinv(xi, T.dexp(xi, yi, side), side), yi) <= tol, xi

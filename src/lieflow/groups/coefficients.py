@@ -210,3 +210,28 @@ se3_d = Coefficient(
     lambda k: 3 * _sin_taylor(k) - _cos_taylor(k - 1), 5, switch=2.6, terms=12)
 
 ALL = (sinc, one_minus_cos, t_minus_sin, half_cot, se3_c, se3_d)
+
+# --- derivatives in theta2, for the closed-form dexp of the tangent bundles -------------
+# d/d(theta2) of one_minus_cos is -se3_c/2 and of t_minus_sin is se3_d/2, so the
+# derivative of SO(3)'s dexp in its base point needs no new coefficient; SE(3)'s also
+# needs those of se3_c and se3_d below (lieflow.groups.se3.SE3.dexp_right_derivative).
+# Their closed forms cancel like eps / theta**4 and eps / theta**6 (measured against
+# mpmath: se3_c_prime 2e-15 at 1.9, se3_d_prime 7e-15 at 3 and 1.5e-15 up to 4.5), so
+# they switch late, at 3 and 4.5; their series (16 and 20 terms) are good to 3e-16 up to
+# there. tests/test_closed_forms.py measures both branches.
+
+#: ``d se3_c / d(t**2) = (5 t sin t - t**2 cos t - 8 (1 - cos t)) / (2 t**6)`` -> -1/180.
+se3_c_prime = Coefficient(
+    "d/d(t^2) se3_c",
+    lambda xp, t: (5.0 * t * xp.sin(t) - t * t * (1.0 - 2.0 * xp.sin(0.5 * t) ** 2)
+                   - 16.0 * xp.sin(0.5 * t) ** 2) / (2.0 * (t * t) ** 3),
+    lambda k: (5 * _sin_taylor(k - 1) - _cos_taylor(k - 2) + 8 * _cos_taylor(k)) / 2, 6,
+    switch=3.0, terms=16)
+
+#: ``d se3_d / d(t**2) = (t**2 sin t + 7 t cos t + 8 t - 15 sin t) / (2 t**7)`` -> 1/1260.
+se3_d_prime = Coefficient(
+    "d/d(t^2) se3_d",
+    lambda xp, t: (t * t * xp.sin(t) + t * (15.0 - 14.0 * xp.sin(0.5 * t) ** 2)
+                   - 15.0 * xp.sin(t)) / (2.0 * t * (t * t) ** 3),
+    lambda k: (_sin_taylor(k - 2) + 7 * _cos_taylor(k - 1) - 15 * _sin_taylor(k)) / 2, 7,
+    switch=4.5, terms=20)

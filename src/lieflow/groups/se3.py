@@ -8,8 +8,8 @@ import numpy as np
 from .._backend import asarray, assemble, components, kernel_namespace, namespace
 from . import coefficients as coef
 from .se2 import _RigidMotions
-from .so3 import (SO3, cross, cross_components, dot_components, exp_components,
-                  hat_components, rodrigues_components)
+from .so3 import (SO3, cross, cross_components, dexp_derivative_components, dot_components,
+                  exp_components, hat_components, rodrigues_components)
 
 # hat(w) = w[..., _HAT_INDEX] * _HAT_SIGN for a 3-vector w
 _HAT_INDEX = np.array([[0, 2, 1], [2, 0, 0], [1, 0, 0]])
@@ -145,6 +145,42 @@ class _SE3(_RigidMotions):
         q = q_components(rho, omega, bottom, a, b, c, d)
         top = rodrigues_components(omega, [y_rho[0] - q[0], y_rho[1] - q[1], y_rho[2] - q[2]],
                                    -0.5, g)
+        return assemble(top + bottom, xp)
+
+    def dexp_right_derivative(self, x, dx, y):
+        """``d/ds dexp_{x + s dx, right}(y)`` at ``s = 0``, ``(..., 6)`` each -> ``(..., 6)``.
+
+        The corner of ``SE(3) x| se(3)``'s dexp. With ``dexp_{x,right} = [[J_l, Q], [0,
+        J_l]]`` (class docstring) and ``dx = (drho, domega)``: ``DJ_l[domega]`` is
+        :func:`~lieflow.groups.so3.dexp_derivative_components`, ``Q`` is linear in
+        ``rho`` (so ``DQ[drho] = Q(drho, omega)``), and ``DQ[domega] y`` differentiates
+        :func:`q_components` term by term, with ``a' = -c/2``, ``b' = d/2``,
+        ``c' = se3_c_prime``, ``d' = se3_d_prime`` (derivatives in ``t^2``, ``dt^2 = 2
+        omega . domega``).
+        """
+        xp = kernel_namespace(x, dx, y)
+        x, dx, y = components(x, xp), components(dx, xp), components(y, xp)
+        rho, omega, drho, domega, y_rho, y_omega = x[:3], x[3:], dx[:3], dx[3:], y[:3], y[3:]
+        t2 = dot_components(omega, omega)
+        a, b, c, d = (coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
+                      coef.se3_d(t2))
+        c_prime, d_prime = coef.se3_c_prime(t2), coef.se3_d_prime(t2)
+        bottom = dexp_derivative_components(omega, domega, y_omega, a, b, c, d)
+        dj_rho = dexp_derivative_components(omega, domega, y_rho, a, b, c, d)
+        q_drho = q_components(drho, omega, y_omega, a, b, c, d)
+        # DQ[domega] y_omega
+        ry, wy, dy = (cross_components(rho, y_omega), cross_components(omega, y_omega),
+                      cross_components(domega, y_omega))
+        wry, rwy, wwy = cross_components(omega, ry), cross_components(rho, wy), cross_components(omega, wy)
+        dry, rdy = cross_components(domega, ry), cross_components(rho, dy)
+        dwy, wdy = cross_components(domega, wy), cross_components(omega, dy)
+        s, k, k_prime = (dot_components(omega, domega), dot_components(omega, rho),
+                         dot_components(domega, rho))
+        top = [dj_rho[i] + q_drho[i]
+               + s * (-c * ry[i] + d * (wry[i] + rwy[i])
+                      + 2.0 * k * (d_prime * wwy[i] - c_prime * wy[i]))
+               + b * (dry[i] + rdy[i]) + k_prime * (d * wwy[i] - c * wy[i])
+               + k * (d * (dwy[i] + wdy[i]) - c * dy[i]) for i in range(3)]
         return assemble(top + bottom, xp)
 
 

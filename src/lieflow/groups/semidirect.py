@@ -45,16 +45,23 @@ class SemidirectProduct(LieGroup):
     :meth:`join_vector` between ``(v, u)`` and the algebra vector.
 
     ``ad_{(v,u)} = [[ad_v, 0], [ad_u, ad_v]]`` is block lower-triangular, and so is
-    ``dexp_{(v,u)} = [[dexp_v, 0], [C, dexp_v]]`` with ``C w = d/dt dexp_{v+tu}(w)`` at
-    ``t = 0``, since ``f(ad_v + eps ad_u) = f(ad_v) + eps Df(ad_v)[ad_u]``. ``C`` needs
-    the derivative of ``G``'s dexp in ``v``, which the group interface does not give, so
-    ``dexp`` is the base class's series in the closed-form bracket. The series is
-    entire, but its terms cancel, so its error grows like ``eps e^|ad_v|``: round-off
-    for the angles below 2 pi that ``log`` and steps produce, 4e-14 at
-    ``|ad_v| = 10``, 1e-9 at 20. ``dexpinv`` is the exact block inverse
-    ``[[A, 0], [C, A]]^-1 = [[A^-1, 0], [-A^-1 C A^-1, A^-1]]`` with ``A^-1 = dexpinv_v``
-    from ``G`` (its closed form where it has one) and ``C`` from that series, so it is
-    exact wherever ``G.dexpinv`` is, up to the round-off of ``C``.
+    ``dexp_{(v,u),right} = [[A, 0], [C, A]]``, ``A = dexp_{v,right}``, with
+    ``C y = d/ds dexp_{v+su,right}(y)`` at ``s = 0``: ``ad`` is linear, so
+    ``f(ad_v + eps ad_u) = f(ad_v) + eps Df(ad_v)[ad_u]`` for ``f(z) = (e^z - 1)/z``,
+    and ``Df(ad_v)[ad_u] = d/ds f(ad_{v+su})``. The left side needs nothing more:
+    ``dexp_{x,left} = dexp_{-x,right}`` (lieflow.groups.base). ``dexpinv`` is the block
+    inverse ``[[A^-1, 0], [-A^-1 C A^-1, A^-1]]`` (Engo 2003's ``dexpinv`` on ``TG``; the
+    seed's Table II, row 5).
+
+    Where ``G`` has the derivative in closed form (``G.dexp_right_derivative(v, u, y)``:
+    SO(3) and S^3, :meth:`~lieflow.groups.so3.RotationAlgebra.dexp_right_derivative`,
+    and SE(3), :meth:`~lieflow.groups.se3.SE3.dexp_right_derivative`), ``C`` is that
+    and both kernels are closed forms built from ``G``'s. Otherwise ``dexp`` is the base
+    class's series in the closed-form bracket, which is entire but whose terms cancel,
+    so its error grows like ``eps e^|ad_v|``: round-off for the angles below 2 pi that
+    ``log`` and steps produce, 4e-14 at ``|ad_v| = 10``, 1e-9 at 20; and ``C`` in
+    ``dexpinv`` comes from that series, with ``A^-1`` from ``G.dexpinv`` (its closed
+    form where it has one).
 
     Parameters
     ----------
@@ -265,11 +272,29 @@ class SemidirectProduct(LieGroup):
         return self.join_vector(G.bracket(v1, v2), G.bracket(v1, u2) - G.bracket(v2, u1))
 
     # --- derivative of exp --------------------------------------------------------
+    def _dexp_right(self, x, y):
+        # [[A, 0], [C, A]] (class docstring), on (v2, u2) in that order
+        derivative = getattr(self.G, "dexp_right_derivative", None)
+        if derivative is None:
+            return super()._dexp_right(x, y)
+        v, u = self.split_vector(x)
+        v2, u2 = self.split_vector(y)
+        G = self.G
+        return self.join_vector(G.dexp(v, v2, "right"),
+                                derivative(v, u, v2) + G.dexp(v, u2, "right"))
+
+    def _corner(self, x, a):
+        """``C a``, the lower-left block of ``dexp_{x,right}`` applied to ``a`` ``(..., dim)``."""
+        derivative = getattr(self.G, "dexp_right_derivative", None)
+        v, u = self.split_vector(x)
+        if derivative is not None:
+            return derivative(v, u, a)
+        # dexp_{(v,u)}(a, 0) = (dexp_v a, C a)
+        return self.split_vector(super()._dexp_right(x, self.join_vector(a, 0.0 * a)))[1]
+
     def _dexpinv_right(self, x, y):
         # Table II, row 5, acting on (v2, u2) in that order (ERRATA 9), in block form
         v, _ = self.split_vector(x)
         v2, u2 = self.split_vector(y)
         a = self.G.dexpinv(v, v2, "right")
-        # dexp_{(v,u)}(a, 0) = (dexp_v a, C a)
-        _, c_a = self.split_vector(self._dexp_right(x, self.join_vector(a, 0.0 * a)))
-        return self.join_vector(a, self.G.dexpinv(v, u2 - c_a, "right"))
+        return self.join_vector(a, self.G.dexpinv(v, u2 - self._corner(x, a), "right"))

@@ -75,6 +75,27 @@ def exp_components(w):
             axz - sy, ayz + sx, c + az * z]
 
 
+def dexp_derivative_components(w, dw, y, a, b, c, d):
+    """``d/ds J_l(w + s dw) y`` at ``s = 0`` (``J_l = dexp_right``), on components.
+
+    ``J_l(w) y = y + a w x y + b w x (w x y)`` with ``a = (1-cos t)/t^2``,
+    ``b = (t-sin t)/t^3``; their derivatives in ``t^2`` are ``-c/2`` and ``d/2`` (``c``,
+    ``d`` the SE(3) scalars ``se3_c``, ``se3_d`` of :mod:`.coefficients`), and
+    ``d t^2 = 2 w . dw``, so the derivative is
+    ``a dw x y + b (dw x (w x y) + w x (dw x y)) + (w . dw) (d w x (w x y) - c w x y)``:
+    the lower-left block of the dexp of ``SO(3) x| so(3)``
+    (:class:`~lieflow.groups.semidirect.SemidirectProduct`), and SE(3)'s ``Q`` block at
+    ``(rho, omega) = (dw, w)``.
+    """
+    wy = cross_components(w, y)
+    dy = cross_components(dw, y)
+    mixed = [p + q for p, q in zip(cross_components(dw, wy), cross_components(w, dy))]
+    wwy = cross_components(w, wy)
+    k = dot_components(w, dw)
+    kd, kc = k * d, k * c
+    return [a * dy[i] + b * mixed[i] + (kd * wwy[i] - kc * wy[i]) for i in range(3)]
+
+
 def cross(a, b):
     """Cross product over the last axis, ``(..., 3), (..., 3) -> (...., 3)`` (broadcasting)."""
     xp = kernel_namespace(a, b)
@@ -111,6 +132,16 @@ class RotationAlgebra(LieGroup):
         xp = kernel_namespace(u, v)
         u, v = components(u, xp), components(v, xp)
         return assemble(rodrigues_components(u, v, -0.5, coef.half_cot(dot_components(u, u))), xp)
+
+    def dexp_right_derivative(self, w, dw, y):
+        """``d/ds dexp_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
+        the corner of the tangent bundle's dexp (:func:`dexp_derivative_components`)."""
+        xp = kernel_namespace(w, dw, y)
+        w, dw, y = components(w, xp), components(dw, xp), components(y, xp)
+        t2 = dot_components(w, w)
+        return assemble(dexp_derivative_components(
+            w, dw, y, coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
+            coef.se3_d(t2)), xp)
 
     def scipy_input(self, x, what: str):
         """``x`` as a float array of one element or a batch of them (``what`` names the
