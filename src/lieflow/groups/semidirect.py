@@ -124,6 +124,9 @@ class SemidirectProduct(LieGroup):
 
     def join_vector(self, v, u):
         """Inverse of :meth:`split_vector`."""
+        if (type(v) is np.ndarray and type(u) is np.ndarray and v.shape == u.shape
+                and v.dtype.kind == u.dtype.kind == "f"):
+            return np.concatenate((v, u), axis=-1)  # every step's case, without broadcasting
         xp = namespace(v, u)
         v, u = asarray(v, xp), asarray(u, xp)
         shape = np.broadcast_shapes(v.shape, u.shape)
