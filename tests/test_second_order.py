@@ -258,11 +258,15 @@ def test_solution_fields_are_time_first():
     sol = solve_second_order(spin_down, np.eye(3), [0.0, 0.0, 1.0], (0.0, 1.0), h=0.1, group=SO3)
     assert isinstance(sol, SecondOrderSolution) and sol.success and sol.status == 0
     assert sol.t.shape == (11,) and sol.g.shape == (11, 3, 3) and sol.w.shape == (11, 3)
-    assert sol.y.shape == (11, 6, 6) and sol.nfev == 40 and sol.formulation == "semidirect"
+    # the default is the direct product SO(3) x R^3, stored as diag(R, [[I, w], [0, 1]])
+    assert sol.y.shape == (11, 7, 7) and sol.nfev == 40 and sol.formulation == "direct"
     # w' = -w/2 about a fixed axis: w = e^{-t/2} e3, angle 2 (1 - e^{-t/2}); rkmk4 error ~h^4
     np.testing.assert_allclose(sol.w[-1], [0, 0, np.exp(-0.5)], atol=1e-6)
     np.testing.assert_allclose(sol.g[-1], SO3.exp(np.array([0, 0, 2 * (1 - np.exp(-0.5))])), atol=1e-6)
-    assert "SecondOrderSolution(semidirect" in repr(sol)
+    assert "SecondOrderSolution(direct" in repr(sol)
+    semidirect = solve_second_order(spin_down, np.eye(3), [0.0, 0.0, 1.0], (0.0, 1.0), h=0.1,
+                                    group=SO3, formulation="semidirect")
+    assert semidirect.y.shape == (11, 6, 6) and "SecondOrderSolution(semidirect" in repr(semidirect)
 
 
 def test_zero_span_and_backward():

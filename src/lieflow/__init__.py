@@ -12,7 +12,9 @@ from . import groups
 from .groups import *  # noqa: F403  every group of groups.__all__ is lf.<name>: one export list
 from .methods import (RKMK, ButcherTableau, CommutatorFree, CrouchGrossman, ExtrinsicRK, Method,
                       RKMK4Optimised, get_method, methods)
-from .second_order import SecondOrderSolution, TangentBundle, solve_embedded, solve_second_order
+from .second_order import (SecondOrderEnsembleSolution, SecondOrderSolution, TangentBundle,
+                           integrate_second_order, solve_embedded, solve_second_order,
+                           solve_second_order_ensemble)
 from ._backend import namespace as array_namespace
 from .outcomes import Outcome
 from .result import EnsembleSolution, Solution
@@ -26,7 +28,8 @@ __all__ = [
     *groups.__all__, "LeftAction", "RightAction", "ConjugationAction", "ExpCoordinates",
     "CayleyCoordinates", "ButcherTableau", "RKMK", "RKMK4Optimised", "CrouchGrossman",
     "CommutatorFree", "ExtrinsicRK", "Method", "get_method", "methods", "solve", "Solution",
-    "solve_second_order", "solve_embedded", "SecondOrderSolution", "TangentBundle",
+    "solve_second_order", "integrate_second_order", "solve_second_order_ensemble",
+    "solve_embedded", "SecondOrderSolution", "SecondOrderEnsembleSolution", "TangentBundle",
     "integrate", "solve_ensemble", "EnsembleSolution", "Outcome",
     "array_namespace",
 ]

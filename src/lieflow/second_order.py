@@ -23,12 +23,41 @@ method of :mod:`lieflow.methods` then runs on ``TG`` unchanged and at full order
 (RKMK with ``TG``'s exact ``dexpinv``, ``rkmk4_opt`` with ``TG``'s bracket, ``cg3``,
 ``cf4``, ``lie_euler``), and ``rk4`` is classical RK4 on the embedding.
 
-With ``formulation="direct"`` the velocity lives in ``R^dim`` instead
+With ``formulation="direct"`` (the default) the velocity lives in ``R^dim`` instead
 (``DirectProduct(G, Rn(dim))``, ``diag(g, [[I, w], [0, 1]])``): the same generator
 advances ``g`` by ``G`` and ``w`` additively (Engo's partitioned view with a direct
 product). Both are exact descriptions of the same ODE, so both converge at the
 method's order; they differ in their error constants, and the direct product with
 ``rk4`` is precisely classical RK4 on the embedded system ``(g as n x n numbers, w)``.
+
+Where the error constants come from (``side="left"``; the right side is its mirror).
+In ``G x| g`` the corner of ``M`` is ``g W = hat(sigma) g`` with ``sigma = Ad_g w``, the
+*spatial* velocity, and a step ``M <- M exp_TG((V, U))`` gives, by Table I's product and
+``Ad_{exp V} dexp_{V,left} = dexp_{V,right}``,
+
+``w_new = Ad_{exp(-V)} w + dexp_{V,left}(U)``, i.e. ``sigma_new = sigma + Ad_g dexp_{V,right}(U)``:
+
+the velocity slot is a Runge-Kutta method for ``sigma' = Ad_g accel(t, g, Ad_g^-1 sigma)``,
+and the body rates are read back as ``w = Ad_g^-1 sigma``. Its local error carries the
+derivatives of ``sigma(t)``, and every attitude error ``dtheta`` enters the rates as
+``[w, dtheta]`` (size ``|w| |dtheta|``), even when ``accel`` does not depend on ``g``. In
+``G x R^dim`` the algebra of ``R^dim`` is abelian (``dexpinv`` is the identity there), so the
+velocity slot is the classical method applied to ``w' = accel(t, g, w)`` with the attitude
+stages: its local error carries the derivatives of ``w(t)``, and the attitude reaches the
+rates only through ``d accel / d g`` (for a torque-free body, not at all: the rates are
+classical RK of Euler's equations).
+
+So ``direct`` wins where the body rates are the smooth variable and the rates amplify
+errors (the torque-free spacecraft tumbling near its intermediate axis: 200 times more
+accurate at equal steps; the multirotor, whose forces are body-fixed: 8 times; the free
+rigid body: 2-6 times), and ``semidirect`` where the spatial velocity is smoother than the
+body rates (the heavy top spinning at 100 rad/s about its symmetry axis, whose body rates
+precess at ``(I3 - I1)/I1 w3 = 80`` rad/s while its spatial rates only nutate: 40 times).
+On the seed's Example 24 (the sUAV in momentum form, which the seed integrates on
+``SE(3) x| se(3)``) they agree to 1.2x. Figures: ``python -m benchmarks.formulations``
+(README, "Second-order systems"). Engo's partitioned RKMK (BIT 43, 2003) introduces the
+bundle's group structure to run RKMK on ``TG``; the direct product is the same method
+with the velocity's group taken abelian.
 """
 
 from __future__ import annotations
@@ -47,11 +76,21 @@ from .groups.rn import Euclidean, Rn
 from .groups.semidirect import SemidirectProduct
 from .methods import GeneratorError
 from .outcomes import Outcome
-from .result import Solution
+from .ensemble import solve_ensemble
+from .result import EnsembleSolution, Solution
+from .compiled import integrate
+from .jax_runtime import float_array
 from .solve import solve
 from .validation import check_callable, check_not_traced, event_list, resolve_backend
+#: Options of :func:`lieflow.solve_ensemble` that :func:`solve_second_order_ensemble`
+#: passes on as they are.
+ENSEMBLE_OPTIONS = frozenset({"n_steps", "save", "args_axis", "tol", "unroll", "devices",
+                              "block"})
 
 FORMULATIONS = ("semidirect", "direct")
+#: The formulation of :func:`solve_second_order` and :class:`TangentBundle` when none is
+#: given: the more accurate one for rigid bodies and aircraft (module docstring).
+DEFAULT_FORMULATION = "direct"
 #: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on as
 #: they are; ``dense_output`` and ``events`` are translated (they see ``(g, w)``).
 SOLVE_OPTIONS = frozenset({"rtol", "atol", "first_step", "max_step", "max_steps", "t_eval",
@@ -117,9 +156,10 @@ class TangentBundle:
         Configuration group, elements ``(n, n)``, algebra vectors ``(dim,)``.
     side : {"left", "right"}
         ``g' = g hat(w)`` (left trivialised, body velocity) or ``g' = hat(w) g``.
-    formulation : {"semidirect", "direct"}
-        ``SemidirectProduct(G, side)`` (elements ``(2n, 2n)``) or
-        ``DirectProduct(G, Rn(dim))`` (elements ``(n + dim + 1, n + dim + 1)``).
+    formulation : {"direct", "semidirect"}
+        ``DirectProduct(G, Rn(dim))`` (elements ``(n + dim + 1, n + dim + 1)``; the
+        default, :data:`DEFAULT_FORMULATION`) or ``SemidirectProduct(G, side)``
+        (elements ``(2n, 2n)``).
 
     Attributes
     ----------
@@ -129,7 +169,7 @@ class TangentBundle:
         ``RightAction(group)`` for ``side="left"``, ``LeftAction(group)`` for ``"right"``.
     """
 
-    def __init__(self, G: LieGroup, side: str = "left", formulation: str = "semidirect"):
+    def __init__(self, G: LieGroup, side: str = "left", formulation: str = DEFAULT_FORMULATION):
         _check_group_and_side(G, side)
         if formulation not in FORMULATIONS:
             raise ValueError(f"formulation must be one of {FORMULATIONS}; got {formulation!r}")
@@ -221,19 +261,21 @@ class TangentBundle:
 
 @dataclass(frozen=True)
 class _TraceableGenerator:
-    """``(t, y) -> (w, accel(t, g, w))`` on ``bundle``, with no NumPy calls (JAX traces it)."""
+    """``(t, y) -> (w, accel(t, g, w))`` on ``bundle``, with no NumPy calls (JAX traces it);
+    ``y`` may also be a NumPy batch ``(N, *point_shape)`` (:func:`solve_second_order_ensemble`)."""
 
     bundle: TangentBundle
     accel: object
 
-    def __call__(self, t, y):
+    def __call__(self, t, y, *args):
+        # args: lf.integrate's parameters, passed on as accel(t, g, w, args)
         G = self.bundle.G
         g, w = self.bundle.unpack(y)
-        a = namespace(y).asarray(self.accel(t, g, w))
-        if a.size != G.dim:
+        a = namespace(y).asarray(self.accel(t, g, w, *args))
+        if a.size != w.size:  # w is (dim,), or (N, dim) for a NumPy ensemble's batch
             raise ValueError(f"accel returned shape {a.shape}; {G.name} needs velocities of "
-                             f"shape ({G.dim},)")
-        return self.bundle.join(w, a.reshape(G.dim))
+                             f"shape {w.shape}")
+        return self.bundle.join(w, a.reshape(w.shape))
 
 
 @functools.lru_cache(maxsize=64)
@@ -241,7 +283,7 @@ def _cached_bundle(G, side, formulation):
     return TangentBundle(G, side, formulation)
 
 
-def tangent_bundle(G, side="left", formulation="semidirect") -> TangentBundle:
+def tangent_bundle(G, side="left", formulation=DEFAULT_FORMULATION) -> TangentBundle:
     """The :class:`TangentBundle` of ``(G, side, formulation)``, one object per triple (so
     the compiled path, whose cache is keyed on the group and generator, compiles once)."""
     try:
@@ -294,7 +336,7 @@ def _initial_state(G, g0, w0, check, tol):
 
 
 def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4", side=None,
-                       formulation="semidirect", coordinates="exp", check=True, tol=None,
+                       formulation=DEFAULT_FORMULATION, coordinates="exp", check=True, tol=None,
                        backend=None, rates=None, **options) -> SecondOrderSolution:
     """Integrate ``g' = g hat(w)``, ``w' = accel(t, g, w)`` on ``TG``.
 
@@ -323,9 +365,12 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     side : {"left", "right"}, optional
         The older name of the same choice, after the trivialisation of ``w``:
         ``"left"`` is ``rates="body"``, ``"right"`` is ``rates="spatial"``.
-    formulation : {"semidirect", "direct"}
-        Integrate on ``G x| g`` (default) or on ``G x R^dim`` (velocity advanced
-        additively); see the module docstring.
+    formulation : {"direct", "semidirect"}
+        Integrate on ``G x R^dim`` (default: the velocity advanced additively) or on
+        ``G x| g``. The module docstring derives their error constants: ``direct`` is the
+        more accurate for rigid bodies and aircraft (200 times on a tumbling spacecraft),
+        ``semidirect`` where the spatial velocity is smoother than the body rates (a
+        fast symmetric top: 40 times).
     coordinates : {"exp", "cayley"}
         Coordinate map of ``TG`` (Cayley needs a quadratic ``G``).
     check : bool
@@ -372,6 +417,142 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
                 action=bundle.action, coordinates=coordinates, check=False,
                 dense_output=dense_output, events=events, backend=backend, **options)
     return SecondOrderSolution.from_solution(sol, *bundle.unpack(sol.y), formulation, bundle.unpack)
+
+
+def integrate_second_order(accel, g0, w0, t0, t1, n_steps, group, method="rkmk4", rates=None,
+                           side=None, formulation=DEFAULT_FORMULATION, coordinates="exp",
+                           args=None, unroll=1):
+    """``(g, w)`` at ``t1`` after ``n_steps`` equal steps from ``(g0, w0)`` at ``t0``: the
+    system of :func:`solve_second_order` through :func:`lieflow.integrate`.
+
+    Pure and traceable: use it inside ``jax.jit``, ``jax.vmap`` and ``jax.grad`` (with
+    respect to ``g0``, ``w0``, ``t0``, ``t1`` and ``args``); the state is packed into
+    ``TG`` (:class:`TangentBundle`) and unpacked at the end, both traceable. Needs
+    JAX (``pip install 'lieflow[jax]'``).
+
+    Parameters
+    ----------
+    accel : callable
+        ``accel(t, g, w) -> (dim,)``, or ``accel(t, g, w, args)`` when ``args`` is given;
+        traceable by JAX (``jax.numpy``).
+    g0 : array_like
+        Initial configuration, shaped ``group.point_shape``; not checked for membership
+        (it may be a tracer).
+    w0 : (dim,) array_like
+        Initial velocity in the frame ``rates`` names.
+    t0, t1 : float
+    n_steps : int
+        Number of steps (a Python int: it fixes the loop length).
+    group, method, rates, side, formulation, coordinates :
+        As for :func:`solve_second_order`.
+    args : pytree, optional
+        Parameters of ``accel`` (differentiable).
+    unroll : int
+        Steps per iteration of the compiled loop.
+
+    Returns
+    -------
+    (g, w) : (jax.Array, jax.Array)
+        The final configuration ``group.point_shape`` and velocity ``(dim,)``.
+    """
+    if group is None:
+        raise ValueError("give the configuration group, e.g. group=lf.SO3 or group=lf.SE3")
+    check_callable(accel, "accel", "accel(t, g, w)")
+    bundle = tangent_bundle(group, trivialisation(rates, side), formulation)
+    g0, w0 = float_array(g0), float_array(w0)
+    if g0.shape != group.point_shape or w0.shape != (group.dim,):
+        raise ValueError(f"g0 must have shape {group.point_shape} and w0 shape ({group.dim},) "
+                         f"for {group.name}; got {g0.shape} and {w0.shape}")
+    y1 = integrate(bundle.traceable_generator(accel), bundle.pack(g0, w0), t0, t1, n_steps,
+                   method=method, action=bundle.action, coordinates=coordinates, args=args,
+                   unroll=unroll)
+    return bundle.unpack(y1)
+
+
+@dataclass(frozen=True, kw_only=True, repr=False)
+class SecondOrderEnsembleSolution(EnsembleSolution):
+    """Result of :func:`solve_second_order_ensemble`.
+
+    Attributes
+    ----------
+    g : (K, N, *G.point_shape) array
+        Configurations, time first, then trajectories.
+    w : (K, N, dim) array
+        Velocities.
+    formulation : str
+    t, y, nfev, outcome, message, method, backend, success, status
+        As for :class:`~lieflow.result.EnsembleSolution` (``y``: the states on the bundle).
+    """
+
+    g: object = None
+    w: object = None
+    formulation: str = ""
+
+    def __repr__(self):
+        return super().__repr__().replace("EnsembleSolution(",
+                                          f"SecondOrderEnsembleSolution({self.formulation}, ", 1)
+
+
+def solve_second_order_ensemble(accel, g0s, w0s, t_span, h=None, group=None, method="rkmk4",
+                                rates=None, side=None, formulation=DEFAULT_FORMULATION,
+                                coordinates="exp", args=None, backend="numpy", check=True,
+                                **options) -> SecondOrderEnsembleSolution:
+    """``N`` trajectories of ``g' = g hat(w)``, ``w' = accel(t, g, w)`` at fixed steps.
+
+    Each ``(g0, w0)`` is packed into ``TG`` (:class:`TangentBundle`) and the batch is
+    integrated by :func:`lieflow.solve_ensemble`, so both backends and all its options
+    apply, and every trajectory equals the single :func:`solve_second_order` run from it.
+
+    Parameters
+    ----------
+    accel : callable
+        ``accel(t, g, w)`` (``accel(t, g, w, args)`` with ``args``). On the NumPy backend
+        it gets the whole batch, ``g`` ``(N, *G.point_shape)`` and ``w`` ``(N, dim)``, and
+        returns ``(N, dim)`` (write it with ``...`` indexing); on the JAX backend one
+        trajectory's ``g``, ``w`` (``jax.vmap``), traceable.
+    g0s : (N, *G.point_shape) array_like
+    w0s : (N, dim) array_like
+    t_span, h, group, method, rates, side, formulation, coordinates :
+        As for :func:`solve_second_order` (embedded methods run at fixed steps here).
+    args, backend :
+        As for :func:`lieflow.solve_ensemble`.
+    check : bool
+        Verify that every ``g0`` lies on ``group`` (to ``tol``, an option).
+    **options
+        Passed to :func:`lieflow.solve_ensemble` (names in :data:`ENSEMBLE_OPTIONS`):
+        ``n_steps`` instead of ``h``, ``save``, ``args_axis``, ``tol``, ``unroll``,
+        ``devices``, ``block``.
+
+    Returns
+    -------
+    SecondOrderEnsembleSolution
+        ``g`` ``(K, N, *G.point_shape)``, ``w`` ``(K, N, dim)``, time first.
+    """
+    if group is None:
+        raise ValueError("give the configuration group, e.g. group=lf.SO3 or group=lf.SE3")
+    check_callable(accel, "accel", "accel(t, g, w)")
+    unknown = sorted(set(options) - ENSEMBLE_OPTIONS)
+    if unknown:
+        raise TypeError(f"solve_second_order_ensemble got unexpected options {unknown}; it "
+                        f"passes on {sorted(ENSEMBLE_OPTIONS)} to lieflow.solve_ensemble")
+    check_not_traced(g0s, w0s, t_span, h, args)
+    bundle = tangent_bundle(group, trivialisation(rates, side), formulation)
+    g0s, w0s = np.array(g0s, dtype=float), np.array(w0s, dtype=float)
+    if (g0s.shape[1:] != group.point_shape or w0s.shape[1:] != (group.dim,)
+            or g0s.shape[:1] != w0s.shape[:1] or g0s.ndim != len(group.point_shape) + 1):
+        raise ValueError(f"g0s must have shape (N, *{group.point_shape}) and w0s shape "
+                         f"(N, {group.dim}) for {group.name}, with the same N; got {g0s.shape} "
+                         f"and {w0s.shape}")
+    if not (np.isfinite(g0s).all() and np.isfinite(w0s).all()):
+        raise ValueError("g0s and w0s must be finite; they contain NaN or inf")
+    if check:
+        group.check(g0s, options.get("tol"))
+    ens = solve_ensemble(bundle.traceable_generator(accel), bundle.pack(g0s, w0s), t_span, h=h,
+                         method=method, action=bundle.action, coordinates=coordinates,
+                         args=args, backend=backend, check=False, **options)
+    g, w = bundle.unpack(ens.y)
+    base = {f.name: getattr(ens, f.name) for f in fields(EnsembleSolution)}
+    return SecondOrderEnsembleSolution(**base, g=g, w=w, formulation=formulation)
 
 
 def solve_embedded(accel, g0, w0, t_span, group, side=None, method="DOP853", rtol=1e-13,

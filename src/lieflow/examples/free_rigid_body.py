@@ -72,7 +72,7 @@ def accel(t, R, w):
     return euler(INERTIA, w)
 
 
-def run(method="rkmk4_opt", h=0.1, t1=10 * PERIOD, formulation="semidirect"):
+def run(method="rkmk4_opt", h=0.1, t1=10 * PERIOD, formulation="direct"):
     """The body from ``(R0, omega0)``: a :class:`SecondOrderSolution` on SO(3)."""
     return solve_second_order(accel, R0, W0, (0.0, t1), h=h, group=SO3, method=method,
                               formulation=formulation)

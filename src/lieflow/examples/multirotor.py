@@ -150,7 +150,7 @@ def accel(t, q, v):
     return (SE3.ad(v).T @ (INERTIA * v) + force(t, q, v)) / INERTIA
 
 
-def run(method="rkmk4_opt", h=0.01, t1=T1, formulation="semidirect", t0=0.0, q0=Q0, v0=V0,
+def run(method="rkmk4_opt", h=0.01, t1=T1, formulation="direct", t0=0.0, q0=Q0, v0=V0,
         **options):
     """Flight from ``(q0, v0)`` at ``t0``: a :class:`SecondOrderSolution` on SE(3).
 

@@ -34,7 +34,7 @@ from .studies import Study, example_main, second_order_study
 
 INERTIA = multirotor.INERTIA
 #: SE(3) x| se(3), left trivialised, acting on itself from the right.
-BUNDLE = TangentBundle(SE3, side="left")
+BUNDLE = TangentBundle(SE3, side="left", formulation="semidirect")
 
 
 def generator(t, y):
