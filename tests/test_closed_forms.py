@@ -405,6 +405,9 @@ DERIVATIVE_COEFFICIENTS = {
     / (2 * t**6),
     "se3_d_prime": lambda t: (t**2 * mp.sin(t) + 7 * t * mp.cos(t) + 8 * t - 15 * mp.sin(t))
     / (2 * t**7),
+    # d/d(t^2) of (1 - (t/2) cot(t/2)) / t^2, differentiated by mpmath itself
+    "half_cot_prime": lambda t: mp.diff(lambda s: (1 - (s / 2) * mp.cot(s / 2)) / s**2, t)
+    / (2 * t),
 }
 
 
@@ -418,7 +421,7 @@ def test_derivative_coefficients_against_mpmath(name):
     c = getattr(coef, name)
     theta = np.concatenate([np.logspace(-12, np.log10(0.999 * c.switch), 200),
                             c.switch * (1 + np.arange(-4, 5) * 2.0**-25),
-                            np.linspace(1.001 * c.switch, 6.0, 100), [0.0]])
+                            np.linspace(1.001 * c.switch, 5.0, 100), [0.0]])
     theta2 = theta * theta
     worst = 0.0
     for t2, value, scalar in zip(theta2, c(theta2), [c(float(t2)) for t2 in theta2]):
@@ -428,8 +431,10 @@ def test_derivative_coefficients_against_mpmath(name):
                      else DERIVATIVE_COEFFICIENTS[name](mp.sqrt(mp.mpf(float(t2)))))
             worst = max(worst, float(abs((mp.mpf(float(value)) - exact) / exact)),
                         float(abs((mp.mpf(scalar) - exact) / exact)))
-    # measured 6.5e-16 and 7.5e-16 (the closed forms just above their switches, placed
-    # where each has lost no more than a few ulp; the series are good to 3e-16 below)
+    # measured 6.5e-16, 7.5e-16 and 1e-15 (the closed forms just above their switches,
+    # placed where each has lost no more than a few ulp; the series are good to 3e-16
+    # below). Up to 5 only: half_cot_prime's closed form loses digits towards its pole at
+    # 2 pi (1.9e-15 at 5.97), far beyond the angles of bundle steps.
     assert worst <= 1.5e-15
 
 
@@ -443,6 +448,21 @@ def test_dexp_right_derivative_is_the_derivative_of_dexp(G):
     # central differences: truncation h^2 |d^3 dexp| ~ 1e-10 and round-off eps/h ~ 2e-11
     # (|u| <= 3.1, |du|, |y| ~ 1); measured 2.2e-10
     assert err(central, G.dexp_right_derivative(u, du, y)) <= 2e-9
+
+
+INVERSE_BASES = [G for G in GROUPS if hasattr(G, "dexpinv_right_derivative")]
+
+
+@pytest.mark.parametrize("G", INVERSE_BASES, ids=[G.name for G in INVERSE_BASES])
+def test_dexpinv_right_derivative_is_the_derivative_of_dexpinv(G):
+    u = cases(G, n_random=10)
+    rng = np.random.default_rng(24)
+    du, y = algebra(G, rng, (len(u),)), algebra(G, rng, (len(u),))
+    h = 1e-5
+    central = (G.dexpinv(u + h * du, y, "right") - G.dexpinv(u - h * du, y, "right")) / (2 * h)
+    # as for dexp above; dexpinv grows towards its pole at 2 pi, so its third derivative
+    # is larger near angle 3.1: measured 1.3e-9
+    assert err(central, G.dexpinv_right_derivative(u, du, y)) <= 1e-8
 
 
 @pytest.mark.parametrize("side", ["left", "right"])

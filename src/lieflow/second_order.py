@@ -48,16 +48,18 @@ rates only through ``d accel / d g`` (for a torque-free body, not at all: the ra
 classical RK of Euler's equations).
 
 So ``direct`` wins where the body rates are the smooth variable and the rates amplify
-errors (the torque-free spacecraft tumbling near its intermediate axis: 200 times more
-accurate at equal steps; the multirotor, whose forces are body-fixed: 8 times; the free
-rigid body: 2-6 times), and ``semidirect`` where the spatial velocity is smoother than the
-body rates (the heavy top spinning at 100 rad/s about its symmetry axis, whose body rates
-precess at ``(I3 - I1)/I1 w3 = 80`` rad/s while its spatial rates only nutate: 40 times).
-On the seed's Example 24 (the sUAV in momentum form, which the seed integrates on
-``SE(3) x| se(3)``) they agree to 1.2x. Figures: ``python -m benchmarks.formulations``
-(README, "Second-order systems"). Engo's partitioned RKMK (BIT 43, 2003) introduces the
-bundle's group structure to run RKMK on ``TG``; the direct product is the same method
-with the velocity's group taken abelian.
+errors, and ``semidirect`` where the spatial velocity is smoother than the body rates.
+Measured with ``rkmk4`` at equal steps (``python -m benchmarks.formulations``; the larger
+of the configuration and velocity errors at the final time): ``direct`` is 450-630 times
+more accurate on the torque-free spacecraft tumbling near its intermediate axis, 9-11
+times on the multirotor (body-fixed forces), 2.3-2.7 times on the free rigid body;
+``semidirect`` is 56 times more accurate on the heavy top spinning at 100 rad/s about its
+symmetry axis, whose body rates precess at ``(I3 - I1)/I1 w3 = -80`` rad/s while its
+spatial rates only nutate. On the seed's Example 24 (the sUAV in momentum form, which the
+seed integrates on ``SE(3) x| se(3)``) they agree to 4%. The README's "Second-order
+systems" has the table. Engo's partitioned RKMK (BIT 43, 2003) introduces the bundle's
+group structure to run RKMK on ``TG``; the direct product is the same method with the
+velocity's group taken abelian.
 """
 
 from __future__ import annotations
@@ -368,9 +370,9 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     formulation : {"direct", "semidirect"}
         Integrate on ``G x R^dim`` (default: the velocity advanced additively) or on
         ``G x| g``. The module docstring derives their error constants: ``direct`` is the
-        more accurate for rigid bodies and aircraft (200 times on a tumbling spacecraft),
-        ``semidirect`` where the spatial velocity is smoother than the body rates (a
-        fast symmetric top: 40 times).
+        more accurate for rigid bodies and aircraft (450 times on a tumbling spacecraft,
+        10 on a multirotor), ``semidirect`` where the spatial velocity is smoother than
+        the body rates (a fast symmetric top: 56 times).
     coordinates : {"exp", "cayley"}
         Coordinate map of ``TG`` (Cayley needs a quadratic ``G``).
     check : bool

@@ -235,3 +235,13 @@ se3_d_prime = Coefficient(
                    - 15.0 * xp.sin(t)) / (2.0 * t * (t * t) ** 3),
     lambda k: (_sin_taylor(k - 2) + 7 * _cos_taylor(k - 1) - 15 * _sin_taylor(k)) / 2, 7,
     switch=4.5, terms=20)
+
+#: ``d half_cot / d(t**2) = (t sin t + t**2 - 8 sin(t/2)**2) / (8 sin(t/2)**2 t**4)`` -> 1/720,
+#: the derivative of SO(3)'s dexpinv in its base point
+#: (:meth:`lieflow.groups.so3.RotationAlgebra.dexpinv_right_derivative`); its series is
+#: ``half_cot``'s differentiated term by term (poles at ``t = 2 pi k``, ``k != 0``).
+half_cot_prime = Coefficient(
+    "d/d(t^2) half_cot",
+    lambda xp, t: (t * xp.sin(t) + t * t - 8.0 * xp.sin(0.5 * t) ** 2)
+    / (8.0 * xp.sin(0.5 * t) ** 2 * (t * t) ** 2),
+    lambda k: Fraction(k // 2 + 1) * _half_cot_taylor(k + 4), 0, switch=3.2, terms=30)

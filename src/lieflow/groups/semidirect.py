@@ -56,7 +56,11 @@ class SemidirectProduct(LieGroup):
     Where ``G`` has the derivative in closed form (``G.dexp_right_derivative(v, u, y)``:
     SO(3) and S^3, :meth:`~lieflow.groups.so3.RotationAlgebra.dexp_right_derivative`,
     and SE(3), :meth:`~lieflow.groups.se3.SE3.dexp_right_derivative`), ``C`` is that
-    and both kernels are closed forms built from ``G``'s. Otherwise ``dexp`` is the base
+    and both kernels are closed forms built from ``G``'s. Where it also has the
+    derivative of its dexpinv (``G.dexpinv_right_derivative``: SO(3) and S^3), the
+    lower-left block of ``dexpinv`` is that derivative, ``-A^-1 C A^-1 = d/ds
+    dexpinv_{v+su,right}`` (the same argument with ``f(z) = z/(e^z - 1)``), which needs
+    two coefficients where the block inverse needs five. Otherwise ``dexp`` is the base
     class's series in the closed-form bracket, which is entire but whose terms cancel,
     so its error grows like ``eps e^|ad_v|``: round-off for the angles below 2 pi that
     ``log`` and steps produce, 4e-14 at ``|ad_v| = 10``, 1e-9 at 20; and ``C`` in
@@ -297,7 +301,13 @@ class SemidirectProduct(LieGroup):
 
     def _dexpinv_right(self, x, y):
         # Table II, row 5, acting on (v2, u2) in that order (ERRATA 9), in block form
-        v, _ = self.split_vector(x)
+        v, u = self.split_vector(x)
         v2, u2 = self.split_vector(y)
-        a = self.G.dexpinv(v, v2, "right")
-        return self.join_vector(a, self.G.dexpinv(v, u2 - self._corner(x, a), "right"))
+        G = self.G
+        inverse_derivative = getattr(G, "dexpinv_right_derivative", None)
+        a = G.dexpinv(v, v2, "right")
+        if inverse_derivative is not None:
+            # [[A^-1, 0], [D(A^-1)[u], A^-1]]: the same argument as for dexp, with
+            # f(z) = z / (e^z - 1)
+            return self.join_vector(a, inverse_derivative(v, u, v2) + G.dexpinv(v, u2, "right"))
+        return self.join_vector(a, G.dexpinv(v, u2 - self._corner(x, a), "right"))

@@ -96,6 +96,22 @@ def dexp_derivative_components(w, dw, y, a, b, c, d):
     return [a * dy[i] + b * mixed[i] + (kd * wwy[i] - kc * wy[i]) for i in range(3)]
 
 
+def dexpinv_derivative_components(w, dw, y, g, g_prime):
+    """``d/ds J_l(w + s dw)^{-1} y`` at ``s = 0``, on components.
+
+    ``J_l(w)^{-1} y = y - w x y / 2 + g w x (w x y)`` with ``g = half_cot``, whose
+    derivative in ``t^2`` is ``g_prime = half_cot_prime`` (:mod:`.coefficients`), so the
+    derivative is ``-dw x y / 2 + g (dw x (w x y) + w x (dw x y)) + 2 (w . dw) g_prime
+    w x (w x y)``: the lower-left block of the dexpinv of ``SO(3) x| so(3)``.
+    """
+    wy = cross_components(w, y)
+    dy = cross_components(dw, y)
+    mixed = [p + q for p, q in zip(cross_components(dw, wy), cross_components(w, dy))]
+    wwy = cross_components(w, wy)
+    k = 2.0 * dot_components(w, dw) * g_prime
+    return [-0.5 * dy[i] + g * mixed[i] + k * wwy[i] for i in range(3)]
+
+
 def cross(a, b):
     """Cross product over the last axis, ``(..., 3), (..., 3) -> (...., 3)`` (broadcasting)."""
     xp = kernel_namespace(a, b)
@@ -142,6 +158,15 @@ class RotationAlgebra(LieGroup):
         return assemble(dexp_derivative_components(
             w, dw, y, coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
             coef.se3_d(t2)), xp)
+
+    def dexpinv_right_derivative(self, w, dw, y):
+        """``d/ds dexpinv_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
+        the corner of the tangent bundle's dexpinv (:func:`dexpinv_derivative_components`)."""
+        xp = kernel_namespace(w, dw, y)
+        w, dw, y = components(w, xp), components(dw, xp), components(y, xp)
+        t2 = dot_components(w, w)
+        return assemble(dexpinv_derivative_components(
+            w, dw, y, coef.half_cot(t2), coef.half_cot_prime(t2)), xp)
 
     def scipy_input(self, x, what: str):
         """``x`` as a float array of one element or a batch of them (``what`` names the
