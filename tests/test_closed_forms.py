@@ -438,31 +438,23 @@ def test_derivative_coefficients_against_mpmath(name):
     assert worst <= 1.5e-15
 
 
-@pytest.mark.parametrize("G", BUNDLE_BASES, ids=BUNDLE_IDS)
-def test_dexp_right_derivative_is_the_derivative_of_dexp(G):
+# central differences, h = 1e-5: truncation h^2 |d^3 f| ~ 1e-10 and round-off eps/h ~ 2e-11
+# (|u| <= 3.1, |du|, |y| ~ 1): measured 2.2e-10 for dexp; dexpinv grows towards its pole
+# at 2 pi, so its third derivative is larger near angle 3.1: measured 1.3e-9
+DERIVATIVES = ([pytest.param(G, "dexp", 2e-9, id=f"{G.name}-dexp") for G in BUNDLE_BASES]
+               + [pytest.param(G, "dexpinv", 1e-8, id=f"{G.name}-dexpinv") for G in GROUPS
+                  if hasattr(G, "dexpinv_right_derivative")])
+
+
+@pytest.mark.parametrize("G, kernel, tol", DERIVATIVES)
+def test_base_point_derivative_against_central_differences(G, kernel, tol):
+    f, derivative = getattr(G, kernel), getattr(G, f"{kernel}_right_derivative")
     u = cases(G, n_random=10)
     rng = np.random.default_rng(21)
     du, y = algebra(G, rng, (len(u),)), algebra(G, rng, (len(u),))
     h = 1e-5
-    central = (G.dexp(u + h * du, y, "right") - G.dexp(u - h * du, y, "right")) / (2 * h)
-    # central differences: truncation h^2 |d^3 dexp| ~ 1e-10 and round-off eps/h ~ 2e-11
-    # (|u| <= 3.1, |du|, |y| ~ 1); measured 2.2e-10
-    assert err(central, G.dexp_right_derivative(u, du, y)) <= 2e-9
-
-
-INVERSE_BASES = [G for G in GROUPS if hasattr(G, "dexpinv_right_derivative")]
-
-
-@pytest.mark.parametrize("G", INVERSE_BASES, ids=[G.name for G in INVERSE_BASES])
-def test_dexpinv_right_derivative_is_the_derivative_of_dexpinv(G):
-    u = cases(G, n_random=10)
-    rng = np.random.default_rng(24)
-    du, y = algebra(G, rng, (len(u),)), algebra(G, rng, (len(u),))
-    h = 1e-5
-    central = (G.dexpinv(u + h * du, y, "right") - G.dexpinv(u - h * du, y, "right")) / (2 * h)
-    # as for dexp above; dexpinv grows towards its pole at 2 pi, so its third derivative
-    # is larger near angle 3.1: measured 1.3e-9
-    assert err(central, G.dexpinv_right_derivative(u, du, y)) <= 1e-8
+    central = (f(u + h * du, y, "right") - f(u - h * du, y, "right")) / (2 * h)
+    assert err(central, derivative(u, du, y)) <= tol
 
 
 @pytest.mark.parametrize("side", ["left", "right"])

@@ -112,6 +112,15 @@ def dexpinv_derivative_components(w, dw, y, g, g_prime):
     return [-0.5 * dy[i] + g * mixed[i] + k * wwy[i] for i in range(3)]
 
 
+def base_point_derivative(kernel, w, dw, y, coefficients):
+    """``kernel(w, dw, y, *c)`` on components, assembled, with ``c`` the ``coefficients``
+    evaluated at ``t^2 = w . w``: the shape of both derivative kernels above."""
+    xp = kernel_namespace(w, dw, y)
+    w, dw, y = components(w, xp), components(dw, xp), components(y, xp)
+    t2 = dot_components(w, w)
+    return assemble(kernel(w, dw, y, *(c(t2) for c in coefficients)), xp)
+
+
 def cross(a, b):
     """Cross product over the last axis, ``(..., 3), (..., 3) -> (...., 3)`` (broadcasting)."""
     xp = kernel_namespace(a, b)
@@ -152,21 +161,14 @@ class RotationAlgebra(LieGroup):
     def dexp_right_derivative(self, w, dw, y):
         """``d/ds dexp_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
         the corner of the tangent bundle's dexp (:func:`dexp_derivative_components`)."""
-        xp = kernel_namespace(w, dw, y)
-        w, dw, y = components(w, xp), components(dw, xp), components(y, xp)
-        t2 = dot_components(w, w)
-        return assemble(dexp_derivative_components(
-            w, dw, y, coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
-            coef.se3_d(t2)), xp)
+        return base_point_derivative(dexp_derivative_components, w, dw, y, (
+            coef.one_minus_cos, coef.t_minus_sin, coef.se3_c, coef.se3_d))
 
     def dexpinv_right_derivative(self, w, dw, y):
         """``d/ds dexpinv_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
         the corner of the tangent bundle's dexpinv (:func:`dexpinv_derivative_components`)."""
-        xp = kernel_namespace(w, dw, y)
-        w, dw, y = components(w, xp), components(dw, xp), components(y, xp)
-        t2 = dot_components(w, w)
-        return assemble(dexpinv_derivative_components(
-            w, dw, y, coef.half_cot(t2), coef.half_cot_prime(t2)), xp)
+        return base_point_derivative(dexpinv_derivative_components, w, dw, y,
+                                     (coef.half_cot, coef.half_cot_prime))
 
     def scipy_input(self, x, what: str):
         """``x`` as a float array of one element or a batch of them (``what`` names the
