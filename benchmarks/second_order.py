@@ -200,9 +200,13 @@ def jax_jobs(problem, reference, adaptive, fixed):
             start = time.perf_counter()
             first()
             compile_s[f"{method} {formulation}"] = time.perf_counter() - start
-            jobs += [lieflow_job(problem, method, formulation, None if adaptive_runs else x,
-                                 reference, x if adaptive_runs else None, "jax")
-                     for x in settings]
+            more = [lieflow_job(problem, method, formulation, None if adaptive_runs else x,
+                                reference, x if adaptive_runs else None, "jax")
+                    for x in settings]
+            if not adaptive_runs:  # each number of steps compiles its own loop: not timed
+                for warm, _ in more[1:]:
+                    warm()
+            jobs += more
     return jobs, compile_s
 
 
