@@ -37,7 +37,8 @@ one's. ``rk4`` and SciPy leave the group (column ``defect``).
 
 Run ``python -m benchmarks.second_order [--quick]`` from the repository root; the tables
 are printed and everything is written to ``benchmarks/results/second_order.json``
-(``--quick``: fewer tolerances, one round, to ``second_order_quick.json``).
+(``--quick``, a smoke test: ``rkmk4`` only at fixed steps, fewer tolerances, one round, to
+``second_order_quick.json``).
 """
 
 from __future__ import annotations
@@ -314,17 +315,20 @@ def main(argv=None):
     results = {}
     for problem in PROBLEMS:
         print(f"--- {problem.name}, t in [0, {problem.t1:g}]")
+        fixed, jax_fixed = problem.fixed, problem.jax_fixed
         adaptive, jax_adaptive, tols = problem.adaptive, problem.jax_adaptive, problem.tols
-        if args.quick:
+        if args.quick:  # a smoke test: rkmk4 only at fixed steps, every other tolerance
+            fixed = {key: hs for key, hs in fixed.items() if key[0] == "rkmk4"}
+            jax_fixed = {key: hs[:2] for key, hs in jax_fixed.items()}
             adaptive, jax_adaptive = quick(adaptive), quick(jax_adaptive)
             tols = tols[:-1:2] + tols[-1:]
         reference = problem.reference()  # not part of any timing
-        jobs = [lieflow_job(problem, m, f, h, reference) for (m, f), hs in problem.fixed.items()
+        jobs = [lieflow_job(problem, m, f, h, reference) for (m, f), hs in fixed.items()
                 for h in hs]
         jobs += [lieflow_job(problem, m, f, None, reference, tol)
                  for (m, f), ts in adaptive.items() for tol in ts]
         jobs += [scipy_job(problem, m, tol, reference) for m in SCIPY_METHODS for tol in tols]
-        compiled, compile_s = jax_jobs(problem, reference, jax_adaptive, problem.jax_fixed)
+        compiled, compile_s = jax_jobs(problem, reference, jax_adaptive, jax_fixed)
         rows = measure(jobs + compiled, repeats)
         print_table(rows)
         result = {"measured": verdict(rows, steady=False),
