@@ -50,8 +50,7 @@ class SemidirectProduct(LieGroup):
     ``f(ad_v + eps ad_u) = f(ad_v) + eps Df(ad_v)[ad_u]`` for ``f(z) = (e^z - 1)/z``,
     and ``Df(ad_v)[ad_u] = d/ds f(ad_{v+su})``. The left side needs nothing more:
     ``dexp_{x,left} = dexp_{-x,right}`` (lieflow.groups.base). ``dexpinv`` is the block
-    inverse ``[[A^-1, 0], [-A^-1 C A^-1, A^-1]]`` (Engo 2003's ``dexpinv`` on ``TG``; the
-    seed's Table II, row 5).
+    inverse ``[[A^-1, 0], [-A^-1 C A^-1, A^-1]]`` (the seed's Table II, row 5).
 
     Where ``G`` has the derivative in closed form (``G.dexp_right_derivative(v, u, y)``:
     SO(3) and S^3, :meth:`~lieflow.groups.so3.RotationAlgebra.dexp_right_derivative`,
