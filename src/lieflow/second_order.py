@@ -75,19 +75,15 @@ from .actions import LeftAction, RightAction
 from .groups.base import LieGroup, default_tol
 from .groups.product import DirectProduct
 from .groups.rn import Euclidean, Rn
+from .compiled import integrate
+from .ensemble import solve_ensemble
 from .groups.semidirect import SemidirectProduct
+from .jax_runtime import float_array
 from .methods import GeneratorError
 from .outcomes import Outcome
-from .ensemble import solve_ensemble
 from .result import EnsembleSolution, Solution
-from .compiled import integrate
-from .jax_runtime import float_array
 from .solve import solve
 from .validation import check_callable, check_not_traced, event_list, resolve_backend
-#: Options of :func:`lieflow.solve_ensemble` that :func:`solve_second_order_ensemble`
-#: passes on as they are.
-ENSEMBLE_OPTIONS = frozenset({"n_steps", "save", "args_axis", "tol", "unroll", "devices",
-                              "block"})
 
 FORMULATIONS = ("semidirect", "direct")
 #: The formulation of :func:`solve_second_order` and :class:`TangentBundle` when none is
@@ -97,6 +93,10 @@ DEFAULT_FORMULATION = "direct"
 #: they are; ``dense_output`` and ``events`` are translated (they see ``(g, w)``).
 SOLVE_OPTIONS = frozenset({"rtol", "atol", "first_step", "max_step", "max_steps", "t_eval",
                            "unroll", "buffer"})
+#: Options of :func:`lieflow.solve_ensemble` that :func:`solve_second_order_ensemble`
+#: passes on as they are.
+ENSEMBLE_OPTIONS = frozenset({"n_steps", "save", "args_axis", "tol", "unroll", "devices",
+                              "block"})
 
 
 @dataclass(frozen=True, kw_only=True, repr=False)
