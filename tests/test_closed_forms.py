@@ -498,3 +498,21 @@ def test_bundle_dexp_is_the_derivative_of_its_exp(G, side):
         tol = 64 * EPS * (1 + np.abs(xi).max()) ** 2
         assert err(expected, T.hat_matrix(T.dexp(xi, yi, side))) <= tol, xi
         assert err(T.dexpinv(xi, T.dexp(xi, yi, side), side), yi) <= tol, xi
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", BUNDLE_BASES, ids=BUNDLE_IDS)
+def test_bundle_kernels_sum_no_series(G, side, monkeypatch):
+    # the bundles of the group list (tests/group_list.py) run these kernels in the generic
+    # suites: with a closed-form base they must not fall back to the Bernoulli series
+    from lieflow.groups.base import LieGroup
+
+    def refuse(*args):
+        raise AssertionError("series summed")
+
+    monkeypatch.setattr(LieGroup, "_series", refuse)
+    T = SemidirectProduct(G, side)
+    x = np.random.default_rng(25).normal(size=(3, T.dim))
+    assert np.all(np.isfinite(T.dexp(x, x[::-1], side)))
+    assert np.all(np.isfinite(T.dexpinv(x, x[::-1], side)))
+    assert np.all(np.isfinite(T.log(T.exp(x))))
