@@ -118,6 +118,52 @@ def from_columns(cols, xp):
     return assemble([cols[j][i] for i in range(3) for j in range(3)], xp, (3, 3))
 
 
+def dexp_derivative_components(w, dw, y, a, b, c, d):
+    """``d/ds J_l(w + s dw) y`` at ``s = 0`` (``J_l = dexp_right``), on components.
+
+    ``J_l(w) y = y + a w x y + b w x (w x y)`` with ``a = (1-cos t)/t^2``,
+    ``b = (t-sin t)/t^3``; their derivatives in ``t^2`` are ``-c/2`` and ``d/2`` (``c``,
+    ``d`` the SE(3) scalars ``se3_c``, ``se3_d`` of :mod:`.coefficients`), and
+    ``d t^2 = 2 w . dw``, so the derivative is
+    ``a dw x y + b (dw x (w x y) + w x (dw x y)) + (w . dw) (d w x (w x y) - c w x y)``:
+    the lower-left block of the dexp of ``SO(3) x| so(3)``
+    (:class:`~lieflow.groups.semidirect.SemidirectProduct`), and SE(3)'s ``Q`` block at
+    ``(rho, omega) = (dw, w)``.
+    """
+    wy = cross_components(w, y)
+    dy = cross_components(dw, y)
+    mixed = [p + q for p, q in zip(cross_components(dw, wy), cross_components(w, dy))]
+    wwy = cross_components(w, wy)
+    k = dot_components(w, dw)
+    kd, kc = k * d, k * c
+    return [a * dy[i] + b * mixed[i] + (kd * wwy[i] - kc * wy[i]) for i in range(3)]
+
+
+def dexpinv_derivative_components(w, dw, y, g, g_prime):
+    """``d/ds J_l(w + s dw)^{-1} y`` at ``s = 0``, on components.
+
+    ``J_l(w)^{-1} y = y - w x y / 2 + g w x (w x y)`` with ``g = half_cot``, whose
+    derivative in ``t^2`` is ``g_prime = half_cot_prime`` (:mod:`.coefficients`), so the
+    derivative is ``-dw x y / 2 + g (dw x (w x y) + w x (dw x y)) + 2 (w . dw) g_prime
+    w x (w x y)``: the lower-left block of the dexpinv of ``SO(3) x| so(3)``.
+    """
+    wy = cross_components(w, y)
+    dy = cross_components(dw, y)
+    mixed = [p + q for p, q in zip(cross_components(dw, wy), cross_components(w, dy))]
+    wwy = cross_components(w, wy)
+    k = 2.0 * dot_components(w, dw) * g_prime
+    return [-0.5 * dy[i] + g * mixed[i] + k * wwy[i] for i in range(3)]
+
+
+def base_point_derivative(kernel, w, dw, y, coefficients):
+    """``kernel(w, dw, y, *c)`` on components, assembled, with ``c`` the ``coefficients``
+    evaluated at ``t^2 = w . w``: the shape of both derivative kernels above."""
+    xp = kernel_namespace(w, dw, y)
+    w, dw, y = components(w, xp), components(dw, xp), components(y, xp)
+    t2 = dot_components(w, w)
+    return assemble(kernel(w, dw, y, *(c(t2) for c in coefficients)), xp)
+
+
 def cross(a, b):
     """Cross product over the last axis, ``(..., 3), (..., 3) -> (...., 3)`` (broadcasting)."""
     xp = kernel_namespace(a, b)
@@ -155,6 +201,18 @@ class RotationAlgebra(LieGroup):
         u, v = components(u, xp), components(v, xp)
         return assemble(rodrigues_components(u, v, -0.5, dexpinv_coefficient(dot_components(u, u))),
                         xp)
+
+    def dexp_right_derivative(self, w, dw, y):
+        """``d/ds dexp_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
+        the corner of the tangent bundle's dexp (:func:`dexp_derivative_components`)."""
+        return base_point_derivative(dexp_derivative_components, w, dw, y, (
+            coef.one_minus_cos, coef.t_minus_sin, coef.se3_c, coef.se3_d))
+
+    def dexpinv_right_derivative(self, w, dw, y):
+        """``d/ds dexpinv_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
+        the corner of the tangent bundle's dexpinv (:func:`dexpinv_derivative_components`)."""
+        return base_point_derivative(dexpinv_derivative_components, w, dw, y,
+                                     (coef.half_cot, coef.half_cot_prime))
 
     def scipy_input(self, x, what: str):
         """``x`` as a float array of one element or a batch of them (``what`` names the
