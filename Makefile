@@ -29,6 +29,8 @@ bench: $(STAMP)
 	$(PY) -m benchmarks.adaptive
 	$(PY) -m benchmarks.compiled
 	$(PY) -m benchmarks.attitude
+	$(PY) -m benchmarks.formulations
+	$(PY) -m benchmarks.imu
 	$(PY) -m benchmarks.ensemble_scaling
 
 # the documentation site (docs/_build/html/index.html); warnings are errors

@@ -37,7 +37,24 @@ def _values(quantity, sol):
     return np.asarray(quantity(np.asarray(sol.t), np.asarray(sol.y)), dtype=float)
 
 
-class Moments:
+class QuantityReducer:
+    """The base of the reducers of one quantity (the module docstring's ``quantity(t, y)``).
+
+    Parameters
+    ----------
+    quantity : callable
+        ``quantity(t, y) -> (n,)`` or ``(n, d)``, one value per trajectory of a chunk.
+    """
+
+    def __init__(self, quantity):
+        self.quantity = quantity
+
+    def values(self, sol):
+        """The quantity of one chunk's result, trajectories first (:func:`_values`)."""
+        return _values(self.quantity, sol)
+
+
+class Moments(QuantityReducer):
     """Count, mean and covariance of a quantity over the trajectories.
 
     Partial: ``(count, mean, M2)`` with ``M2 = sum (x - mean)(x - mean)^T`` ``(d, d)``,
@@ -55,10 +72,10 @@ class Moments:
     """
 
     def __init__(self, quantity=final_state):
-        self.quantity = quantity
+        super().__init__(quantity)
 
     def chunk(self, sol, start):
-        x = _values(self.quantity, sol)
+        x = self.values(sol)
         x = x.reshape(x.shape[0], -1)
         mean = x.mean(axis=0)
         d = x - mean
@@ -77,24 +94,17 @@ class Moments:
         return {"count": n, "mean": mean, "cov": m2 / (n - 1) if n > 1 else np.full_like(m2, np.nan)}
 
 
-class Extrema:
-    """Smallest and largest value of a quantity over the trajectories, per component, and
-    the index of the trajectory that has it (the first such, on ties).
+class Extrema(QuantityReducer):
+    """Smallest and largest value of a ``quantity`` (:class:`QuantityReducer`) over the
+    trajectories, per component, and the index of the trajectory that has it (the first
+    such, on ties).
 
     ``finish`` gives ``{"min", "argmin", "max", "argmax"}``, each ``(d,)`` (or scalars
     for a scalar quantity).
-
-    Parameters
-    ----------
-    quantity : callable
-        ``quantity(t, y) -> (n,)`` or ``(n, d)``.
     """
 
-    def __init__(self, quantity):
-        self.quantity = quantity
-
     def chunk(self, sol, start):
-        x = _values(self.quantity, sol)
+        x = self.values(sol)
         lo, hi = np.argmin(x, axis=0), np.argmax(x, axis=0)
         return (np.min(x, axis=0), lo + start, np.max(x, axis=0), hi + start)
 
@@ -110,7 +120,7 @@ class Extrema:
         return dict(zip(("min", "argmin", "max", "argmax"), partial))
 
 
-class Histogram:
+class Histogram(QuantityReducer):
     """Counts of a scalar quantity in fixed bins (the same for every chunk, so counts add).
 
     ``finish`` gives ``{"edges", "counts", "below", "above", "nan"}``.
@@ -125,13 +135,13 @@ class Histogram:
     """
 
     def __init__(self, quantity, bins):
-        self.quantity = quantity
+        super().__init__(quantity)
         self.edges = np.asarray(bins, dtype=float)
         if self.edges.ndim != 1 or self.edges.size < 2 or np.any(np.diff(self.edges) <= 0):
             raise ValueError("bins must be at least two increasing edges")
 
     def chunk(self, sol, start):
-        x = _values(self.quantity, sol).reshape(-1)
+        x = self.values(sol).reshape(-1)
         counts = np.histogram(x[np.isfinite(x)], self.edges)[0]
         return np.concatenate([counts, [np.sum(x < self.edges[0]), np.sum(x > self.edges[-1]),
                                         np.sum(np.isnan(x))]])
@@ -145,25 +155,17 @@ class Histogram:
                 "above": int(partial[-2]), "nan": int(partial[-1])}
 
 
-class Gather:
-    """A quantity of every trajectory, in trajectory order: ``(N,)`` or ``(N, d)``, small
-    next to the states it is computed from (e.g. final positions instead of poses and
-    velocities at every step).
+class Gather(QuantityReducer):
+    """A ``quantity`` (:class:`QuantityReducer`) of every trajectory, in trajectory order:
+    ``(N,)`` or ``(N, d)``, small next to the states it is computed from (e.g. final
+    positions instead of poses and velocities at every step).
 
     The partial is ``[(start, values)]``; ``combine`` joins the lists (associative), and
     ``finish`` concatenates them sorted by ``start``.
-
-    Parameters
-    ----------
-    quantity : callable
-        ``quantity(t, y) -> (n,)`` or ``(n, d)``.
     """
 
-    def __init__(self, quantity):
-        self.quantity = quantity
-
     def chunk(self, sol, start):
-        return [(start, _values(self.quantity, sol))]
+        return [(start, self.values(sol))]
 
     @staticmethod
     def combine(a, b):

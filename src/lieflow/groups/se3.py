@@ -35,16 +35,11 @@ def q_components(rho, omega, y, a, b, c, d):
     ``c = se3_c``, ``d = se3_d``. This is the seed note's appendix G form with ERRATA 7;
     it equals Barfoot's ``Q = V/2 + B (WV + VW + WVW) + C (WWV + VWW - 3 WVW)
     + D (WVWW + WWVW)`` through ``W V W = -(omega . rho) W`` and
-    ``W^2 V + V W^2 = -t^2 V - (omega . rho) W``.
+    ``W^2 V + V W^2 = -t^2 V - (omega . rho) W``. It is ``d/ds J_l(omega + s rho) y`` at
+    ``s = 0`` (:func:`lieflow.groups.so3.dexp_derivative_components`).
     """
-    wy = cross_components(omega, y)
-    ry = cross_components(rho, y)
-    wry = cross_components(omega, ry)
-    rwy = cross_components(rho, wy)
-    wwy = cross_components(omega, wy)
-    k = dot_components(omega, rho)
-    kd, kc = k * d, k * c
-    return [a * ry[i] + b * (wry[i] + rwy[i]) + (kd * wwy[i] - kc * wy[i]) for i in range(3)]
+    # the same expression as the derivative of SO(3)'s dexp along rho (one formula, two uses)
+    return dexp_derivative_components(omega, rho, y, a, b, c, d)
 
 
 class _SE3(_RigidMotions):
