@@ -215,6 +215,10 @@ def test_store_resumes_from_the_chunks_finished(tmp_path, problem, reference):
     assert set(calls) == {40}  # only the third chunk (trajectories 80 to 119) was solved
     with pytest.raises(ValueError, match="another run"):
         lf.solve_ensemble(**problem, chunk_size=30, store=tmp_path)
+    # another action or reducer is another run too
+    with pytest.raises(ValueError, match="another run"):
+        lf.solve_ensemble(**{**problem, "action": lf.RightAction(problem["action"].group)},
+                          chunk_size=40, store=tmp_path, workers=1)
 
 
 def test_missing_dask_names_the_extra(monkeypatch, problem):

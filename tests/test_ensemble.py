@@ -110,17 +110,50 @@ def test_bad_input():
         solve_ensemble(ex23_batched, R0s, (0, 1), h=0.1, action=ACTION, save="some")
 
 
-def test_numpy_ensemble_failure_keeps_the_steps_before():
-    def gen(t, y):
+def test_numpy_ensemble_loses_only_the_failing_trajectory():
+    def gen(t, y, k):  # trajectory 2 (k: the trajectories' numbers) goes NaN from t = 0.35
         xi = np.tile([0.0, 0.0, 1.0], (y.shape[0], 1))
-        if t >= 0.35:
-            xi[2] = np.nan
+        xi[(k == 2) & (t >= 0.35)] = np.nan
         return xi
 
-    ens = solve_ensemble(gen, random_rotations(4), (0, 1), h=0.1, method="lie_euler", action=ACTION)
+    R0s = random_rotations(4)
+    kw = dict(h=0.1, method="lie_euler", action=ACTION)
+    ens = solve_ensemble(gen, R0s, (0, 1), args=np.arange(4), **kw)
     assert not ens.success and ens.status == -1
-    assert "1 of 4 trajectories (first: index 2)" in ens.message and "t = 0.4" in ens.message
+    assert "1 of 4 trajectories (first: index 2)" in ens.message
+    assert "in the step from t = 0.4" in ens.message and "the others ran to t1" in ens.message
+    # trajectory 2 is NaN after its failing step (from t = 0.5 on), the others reach t1 and
+    # equal the run without it
+    assert len(ens.t) == 11 and np.isnan(ens.y[5:, 2]).all() and np.isfinite(ens.y[:5]).all()
+    healthy = solve_ensemble(gen, R0s[[0, 1, 3]], (0, 1), args=np.array([0, 1, 3]), **kw)
+    np.testing.assert_array_equal(ens.y[:, [0, 1, 3]], healthy.y)
+    assert [f.indices.tolist() for f in ens.failures] == [[2]]
+    # in chunks the same numbers, the same failures, whatever the split
+    split = solve_ensemble(gen, R0s, (0, 1), args=np.arange(4), chunk_size=3, workers=1, **kw)
+    np.testing.assert_array_equal(split.y, ens.y)
+    assert [f.indices.tolist() for f in split.failures] == [[2]]
+
+
+def test_a_raising_generator_ends_its_batch():
+    def gen(t, y):
+        if t >= 0.35:
+            raise RuntimeError("lost the wind table")
+        return np.tile([0.0, 0.0, 1.0], (y.shape[0], 1))
+
+    ens = solve_ensemble(gen, random_rotations(4), (0, 1), h=0.1, method="lie_euler", action=ACTION)
+    assert not ens.success and "lost the wind table" in ens.message and "t = 0.4" in ens.message
     assert len(ens.t) == 5 and np.isfinite(ens.y).all()
+    assert [f.indices.tolist() for f in ens.failures] == [[0, 1, 2, 3]]
+
+
+def test_args_need_one_row_per_trajectory():
+    def gen(t, y, k):
+        return np.tile([0.0, 0.0, 1.0], (y.shape[0], 1)) * k[:, None]
+
+    for rows in (3, 5):
+        with pytest.raises(ValueError, match=r"one row per trajectory \(4"):
+            solve_ensemble(gen, random_rotations(4), (0, 1), h=0.1, action=ACTION,
+                           args=np.ones(rows))
 
 
 def test_import_lieflow_does_not_import_jax():
@@ -205,13 +238,20 @@ def test_jax_ensemble_failure(jax):
         return jnp.where(bad, jnp.nan, 1.0) * jnp.array([0.0, 0.0, 1.0])
 
     R0s = random_rotations(4)
-    ens = solve_ensemble(gen, R0s, (0, 1), h=0.1, method="lie_euler", action=ACTION,
-                         args=np.arange(4), backend="jax")
+    kw = dict(h=0.1, method="lie_euler", action=ACTION, args=np.arange(4))
+    ens = solve_ensemble(gen, R0s, (0, 1), backend="jax", **kw)
     assert not ens.success and ens.status == -1 and "first: index 2" in ens.message
-    assert "in the step from t = 0.4" in ens.message  # the states kept end at t = 0.4
-    assert len(ens.t) == 5 and np.isfinite(np.asarray(ens.y)).all()
-    final = solve_ensemble(gen, R0s, (0, 1), h=0.1, method="lie_euler", action=ACTION,
-                           args=np.arange(4), backend="jax", save="final")
+    assert "in the step from t = 0.4" in ens.message  # trajectory 2's last finite state: t = 0.4
+    y = np.asarray(ens.y)
+    assert len(ens.t) == 11 and np.isnan(y[5:, 2]).all() and np.isfinite(y[:5]).all()
+    assert np.isfinite(y[:, [0, 1, 3]]).all() and [f.indices.tolist() for f in ens.failures] == [[2]]
+    # the NumPy path gives the same (trajectories are independent on both)
+    def batched(t, y, k):
+        return np.where(((k == 2) & (t >= 0.35))[:, None], np.nan, 1.0) * np.array([0.0, 0.0, 1.0])
+
+    ref = solve_ensemble(batched, R0s, (0, 1), **kw)
+    np.testing.assert_allclose(y, ref.y, atol=1e-13)
+    final = solve_ensemble(gen, R0s, (0, 1), backend="jax", save="final", **kw)
     assert not final.success and "1 of 4 trajectories" in final.message
     assert "before t = 1.0 (save='all' locates the step)" in final.message
 
@@ -334,3 +374,27 @@ def test_jax_ensemble_in_chunks(jax):
         # XLA may vectorise a batch of 3 unlike one of 7: round-off of 6 steps, entries <= 1
         np.testing.assert_allclose(np.asarray(split.y[-1]), np.asarray(whole.y[-1]), rtol=0,
                                    atol=1e-14)
+
+
+def test_reductions_leave_out_the_lost_trajectories_only():
+    import lieflow as lf
+
+    def gen(t, y, k):
+        xi = np.tile([0.3, 0.0, 1.0], (y.shape[0], 1))
+        xi[(k == 5) & (t > 0.5)] = np.nan
+        return xi
+
+    R0s = random_rotations(12)
+    kw = dict(h=0.1, method="rkmk4", action=ACTION, args=np.arange(12), save="final", workers=1)
+    whole = solve_ensemble(gen, R0s, (0, 1), **kw)
+    finite = np.delete(whole.y[-1].reshape(12, -1), 5, axis=0)
+    for size in (None, 4, 5):
+        m = solve_ensemble(gen, R0s, (0, 1), chunk_size=size, reduce=lf.reducers.Moments(), **kw)
+        assert m.reduced["count"] == 11 and [f.indices.tolist() for f in m.failures] == [[5]]
+        # the mean of the 11 that reached t1 (pairwise merges: to rounding)
+        np.testing.assert_allclose(m.reduced["mean"], finite.mean(axis=0), rtol=0, atol=1e-15)
+        e = solve_ensemble(gen, R0s, (0, 1), chunk_size=size, reduce=lf.reducers.Extrema(), **kw)
+        assert np.isfinite(e.reduced["max"]).all() and 5 not in e.reduced["argmax"]
+    with pytest.raises(ValueError, match="save='all'"):
+        solve_ensemble(gen, R0s, (0, 1), **{**kw, "save": "final"},
+                       reduce=lf.reducers.CrossingTimes(lambda t, y: y[..., 0, 0]))

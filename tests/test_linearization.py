@@ -267,6 +267,8 @@ def test_a_generator_failing_mid_run_keeps_the_steps_before():
     ({"noise_density": np.eye(6)}, "needs P0"),
     ({"P0": np.eye(3)}, r"P0 must be a finite \(9, 9\)"),
     ({"P0": np.triu(np.ones((9, 9)))}, "symmetric"),
+    ({"P0": -np.eye(9)}, "positive semidefinite"),
+    ({"P0": np.eye(9), "noise_density": np.diag([1.0, 1, 1, 1, 1, -1e-3])}, "positive semidefinite"),
     ({"fd_step": 0.0}, "fd_step"),
     ({"h": None}, "exactly one of h"),
 ])
@@ -275,6 +277,13 @@ def test_bad_input_is_named(kwargs, match):
     base.update(kwargs)
     with pytest.raises(ValueError, match=match):
         lf.linearize(NAV, Y0, (0.0, 1.0), **base)
+
+
+def test_a_generator_without_the_noise_input_is_named():
+    with pytest.raises(TypeError, match=r"linearize calls generator\(t, y, w\).*noise_dim=6"):
+        lf.linearize(nominal(NAV), Y0, (0.0, 1.0), h=0.1, action=RIGHT, noise_dim=6)
+    with pytest.raises(TypeError, match=r"generator\(t, y\).*needs noise_dim"):
+        lf.linearize(NAV, Y0, (0.0, 1.0), h=0.1, action=RIGHT)
 
 
 def test_points_must_be_group_elements():

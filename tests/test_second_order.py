@@ -378,3 +378,24 @@ def test_example_main_prints_and_plots(module, argv, tmp_path, capsys):
     module.main(argv + ["--plot", str(png)])
     out = capsys.readouterr().out
     assert "wrote" in out and png.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("backend", ["numpy", "jax"])
+def test_args_reach_accel(backend):
+    # a pendulum whose gravity is a parameter: the same solve as the gravity written in
+    if backend == "jax":
+        pytest.importorskip("jax")
+        from lieflow import jax_runtime
+        jax_runtime.setup()
+
+    def accel(t, R, w, g):
+        return g * R[..., 1, 0][None]
+
+    def fixed(t, R, w):
+        return -9.81 * R[..., 1, 0][None]
+
+    kw = dict(h=0.01, group=lf.SO2, method="rkmk4", backend=backend)
+    R0 = lf.SO2.exp(np.array([1.0]))
+    with_args = lf.solve_second_order(accel, R0, np.zeros(1), (0.0, 1.0), args=-9.81, **kw)
+    written = lf.solve_second_order(fixed, R0, np.zeros(1), (0.0, 1.0), **kw)
+    np.testing.assert_array_equal(np.asarray(with_args.g), np.asarray(written.g))

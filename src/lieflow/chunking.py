@@ -211,6 +211,12 @@ def fingerprint(*parts) -> str:
 
 # --- putting the pieces together ----------------------------------------------------------
 
+def reached(part, t) -> bool:
+    """Whether a chunk's result ``part`` ran to the end of the grid ``t`` (some of its
+    trajectories may have been lost on the way: NaN, listed in its failures)."""
+    return len(part.t) > 0 and float(part.t[-1]) == float(t[-1])
+
+
 def combine(parts, t, save, n, reduce=None, workers=1) -> EnsembleSolution:
     """The result of the whole ensemble from its chunks' results (in trajectory order).
 
@@ -219,20 +225,20 @@ def combine(parts, t, save, n, reduce=None, workers=1) -> EnsembleSolution:
     whole grid (``t``, or ``(t[0], t[-1])`` with ``save="final"``), and a chunk that ended
     early holds NaN after its last finite step; its trajectories are in ``failures`` with
     the reason. ``reduce.combine`` folds the partial results of the chunks that reached
-    ``t1`` from the first chunk to the last (a fixed order, so that every run with the
-    same chunks gives the same numbers); those that did not are in ``failures``.
+    ``t1`` (:func:`reached`) from the first chunk to the last (a fixed order, so that
+    every run with the same chunks gives the same numbers); the trajectories of those that
+    did not are in ``failures``.
     """
     failures = tuple(f for p in parts for f in p.failures)
     first_bad = next((p for p in parts if not p.outcome.success), None)
     reduced = None
     if reduce is not None:
-        done = [p.reduced for p in parts if p.outcome.success]
+        done = [p.reduced for p in parts if p.reduced is not None]
         reduced = reduce.finish(functools.reduce(reduce.combine, done)) if done else None
     if len(parts) == 1:
         return replace(parts[0], workers=workers, reduced=reduced)
     grid = t if save == "all" or len(t) == 1 else np.array([t[0], t[-1]])
-    y = None if reduce is not None else np.concatenate([_on_grid(p, len(grid)) for p in parts],
-                                                      axis=1)
+    y = None if reduce is not None else np.concatenate([_on_grid(p, grid) for p in parts], axis=1)
     if first_bad is None:
         outcome, message = parts[0].outcome, parts[0].message
     else:
@@ -240,18 +246,18 @@ def combine(parts, t, save, n, reduce=None, workers=1) -> EnsembleSolution:
         outcome = first_bad.outcome
         message = (f"{first_bad.message} [{lost} of {n} trajectories, in "
                    f"{sum(not p.outcome.success for p in parts)} of {len(parts)} chunks, did not "
-                   "reach t1: see failures; the other chunks ran to the end]")
+                   "reach t1: see failures; the others ran to the end]")
     return EnsembleSolution(t=grid, y=y, nfev=max(p.nfev for p in parts), outcome=outcome,
                             message=message, method=parts[0].method, backend=parts[0].backend,
                             workers=workers, chunks=len(parts), failures=failures, reduced=reduced)
 
 
-def _on_grid(part, k):
-    """A chunk's states on the ``k`` stored times of the whole run: as they are if it
+def _on_grid(part, grid):
+    """A chunk's states on the stored times ``grid`` of the whole run: as they are if it
     reached ``t1``, else NaN after its last finite step (with ``save="final"``, whose two
     times are ``t0`` and ``t1``, its final states)."""
-    y = np.asarray(part.y)
-    if part.outcome.success:
+    y, k = np.asarray(part.y), len(grid)
+    if reached(part, grid):  # its lost trajectories, if any, are NaN already
         return y
     kept = y[:1] if k == 2 else y
     return np.concatenate([kept, np.full((k - kept.shape[0],) + y.shape[1:], np.nan)])

@@ -119,7 +119,10 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     store : str or path-like, optional
         A folder where each finished chunk is saved (``.npz``); run again with the same
         ``store`` and the chunks found there are read, not solved (resume an interrupted
-        run). A folder holding another run is refused.
+        run). A folder holding another run is refused: one of other initial values,
+        parameters, grid, method, action, coordinates, backend, ``save``, chunk size or
+        reducer (its type and settings). The generator's code is not compared: use a new
+        folder when it changes.
     progress : bool
         A progress bar (tqdm) over the chunks.
     retries : int
@@ -166,6 +169,10 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
                                       for name in ("chunk", "combine", "finish")):
         raise TypeError("reduce must have the methods chunk(sol, start), combine(a, b) and "
                         "finish(partial): see lieflow.reducers")
+    if getattr(reduce, "needs_steps", False) and save != "all":
+        raise ValueError(f"{type(reduce).__name__} needs every step stored: pass save='all'")
+    if args is not None and args_axis == 0:
+        _check_rows(args, n)
     solver = ChunkSolver(generator=generator, t=t, method=method, action=action, coords=coords,
                          kind=kind, args_axis=args_axis if args is not None else None, save=save,
                          backend=backend, unroll=int(unroll), block=block, devices=None,
@@ -183,11 +190,34 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     tasks = [_task(whole, args, solver.args_axis, a, b, size if backend == "jax" else b - a)
              for a, b in chunking.bounds(n, size)]
     if store is not None:
-        store = chunking.Store(store, chunking.fingerprint(y0_np, *_leaves(args), t, method.name,
-                                                           backend, save, size, args_axis,
-                                                           type(reduce).__name__))
+        # what the store can know of the run: not the generator (give a new folder when
+        # it changes), and the reducer's own functions by name only
+        settings = sorted(vars(reduce).items()) if reduce is not None else []
+        store = chunking.Store(store, chunking.fingerprint(
+            y0_np, *_leaves(args), t, method.name, backend, save, size, args_axis, action,
+            type(coords).__name__, type(reduce).__name__, *(_named(v) for v in settings)))
     parts = chunking.run(solver, tasks, execute, store, progress)
     return chunking.combine(parts, t, save, n, reduce, workers)
+
+
+def _check_rows(args, n):
+    """Every leaf of ``args`` (batched along axis 0) has one row per trajectory."""
+    for leaf in _leaves(args):
+        rows = np.shape(leaf)[0] if np.ndim(leaf) else None
+        if rows != n:
+            raise ValueError(f"args has a leaf of shape {np.shape(leaf)}: with args_axis=0 each "
+                             f"leaf needs one row per trajectory ({n}, the length of y0s), or pass "
+                             f"args_axis=None to share the parameters among all trajectories")
+
+
+def _named(value):
+    """``value`` for a fingerprint: a function by its module and qualified name, an item
+    ``(name, value)`` likewise, anything else as it is."""
+    if isinstance(value, tuple):
+        return tuple(_named(v) for v in value)
+    if callable(value) and hasattr(value, "__qualname__"):
+        return f"{getattr(value, '__module__', '')}.{value.__qualname__}"
+    return value
 
 
 def _local_plan(backend, n, workers, chunk_size, devices):
@@ -197,6 +227,8 @@ def _local_plan(backend, n, workers, chunk_size, devices):
     if chunk_size is not None:
         chunk_size = check_count(chunk_size, "chunk_size")
     if backend == "jax":
+        if workers is None and devices is None:
+            rt.warn_devices_once()
         available = len(rt.load().local_devices() if devices is None else devices)
         used = min(available if workers is None else min(workers, available), n)
         return chunking.serial, used, chunk_size or n
@@ -253,7 +285,7 @@ def _rebuild(seq, items):
 
 
 def _leaves(args):
-    """The leaves of a pytree of dicts, lists and tuples (for the store's fingerprint)."""
+    """The leaves of a pytree of dicts, lists and tuples (the rows check, the store's fingerprint)."""
     if isinstance(args, dict):
         return [leaf for v in args.values() for leaf in _leaves(v)]
     if isinstance(args, (list, tuple)):
@@ -296,17 +328,17 @@ class ChunkSolver:
                 jax.config.update("jax_enable_x64", True)
             sol = _ensemble_jax(self.generator, task.y0, self.t, self.method, self.action,
                                 self.coords, self.kind, task.args, self.args_axis, self.save,
-                                self.unroll, self.devices, self.block, n)
+                                self.unroll, self.devices, self.block, n, task.start)
             if self.to_numpy:
                 sol = replace(sol, t=np.asarray(sol.t), y=np.asarray(sol.y))
         else:
             sol = _ensemble_numpy(self.generator, task.y0, self.t, self.method, self.action,
-                                  self.coords, self.kind, task.args, self.save)
-        sol = replace(sol, failures=tuple(replace(f, indices=f.indices + task.start)
-                                          for f in sol.failures))
+                                  self.coords, self.kind, task.args, self.save, task.start)
         if self.reduce is None:
             return sol
-        partial = self.reduce.chunk(sol, task.start) if sol.success else None
+        # a chunk that ran to t1 is summarised (its lost trajectories, NaN, are left out by
+        # the reducers); one that stopped early (its generator raised) is not
+        partial = self.reduce.chunk(sol, task.start) if chunking.reached(sol, self.t) else None
         return replace(sol, y=None, reduced=partial)
 
 
@@ -346,34 +378,57 @@ def _check_points(action, kind, y0s, tol):
                              "first, or pass check=False")
 
 
-def _ended(t, y, nfev, method, backend, outcome=Outcome.COMPLETED, facts=None):
+def _ended(t, y, nfev, method, backend, outcome=Outcome.COMPLETED, facts=None, failures=None):
     """The :class:`~lieflow.result.EnsembleSolution` of one batch (its message says when
-    the JAX backend ran in float32); ``facts`` make the outcome's message, and its
-    ``failed`` (default: every trajectory, for a failure) are the indices of the
-    trajectories that did not reach ``t1``."""
-    facts = dict(facts or {})
-    failed = facts.pop("failed", None)
+    the JAX backend ran in float32); ``facts`` make the outcome's message. ``failures``
+    (default: every trajectory, for a failure) lists the trajectories that did not reach
+    ``t1``, as :class:`~lieflow.result.EnsembleFailure` s."""
     note = rt.precision_note(y) if backend == "jax" else ""
-    message = outcome.message(**facts) + note
-    if not outcome.success and failed is None:
-        failed = np.arange(y.shape[1])
-    failures = () if outcome.success else (EnsembleFailure(indices=failed, reason=message),)
+    message = outcome.message(**(facts or {})) + note
+    if not outcome.success and failures is None:
+        failures = (EnsembleFailure(indices=np.arange(y.shape[1]), reason=message),)
     return EnsembleSolution(t=t, y=y, nfev=nfev, outcome=outcome, message=message,
-                            method=method.name, backend=backend, failures=failures)
+                            method=method.name, backend=backend, failures=failures or ())
 
 
-def _nonfinite(finite, when):
-    """The facts of :data:`~lieflow.outcomes.Outcome.TRAJECTORIES_NONFINITE` from the
-    per-trajectory mask ``finite`` (``(N,)``)."""
-    bad = np.flatnonzero(~finite)
-    return dict(count=bad.size, n=finite.size, index=int(bad[0]), when=when, failed=bad)
+def _lost(died, t, start, save_all):
+    """The message facts and the failures of trajectories that left the finite numbers:
+    ``died`` ``(N,)`` holds the step in which each did (-1: never), ``t`` the grid,
+    ``start`` the index of the batch's first trajectory in the ensemble. One
+    :class:`~lieflow.result.EnsembleFailure` per step in which some died; the facts fill
+    :data:`~lieflow.outcomes.Outcome.TRAJECTORIES_NONFINITE`'s template."""
+    def when(k):
+        if not save_all:
+            return f"before t = {float(t[-1])!r} (save='all' locates the step)"
+        return f"in the step from t = {float(t[k])!r} to {float(t[k + 1])!r}"
+
+    bad = np.flatnonzero(died >= 0)
+    failures = []
+    for k in np.unique(died[bad]):
+        idx = np.flatnonzero(died == k)
+        failures.append(EnsembleFailure(indices=idx + start, reason=Outcome.TRAJECTORIES_NONFINITE
+                                        .describe(count=idx.size, n=died.size,
+                                                  index=int(idx[0]) + start, when=when(k))))
+    first = bad[np.argmin(died[bad])]
+    facts = dict(count=bad.size, n=died.size, index=int(first) + start,
+                 when=when(died[first]) + ("" if len(failures) == 1 else
+                                           " (the first; result.failures lists each)")
+                 + "; the others ran to t1")
+    return facts, tuple(failures)
 
 
-def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, save):
-    """The whole batch as one array through the NumPy steps (the generator sees it all)."""
+def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, save, start=0):
+    """The whole batch as one array through the NumPy steps (the generator sees it all).
+
+    A trajectory whose step leaves the finite numbers is held at its last finite state
+    (so the generator keeps seeing finite points) while the others go on to ``t1``; its
+    states after that step are NaN, and it is listed in ``failures``. A generator that
+    raises ends the whole batch (it cannot say which trajectory it failed on).
+    ``start``: the index of the batch's first trajectory in the ensemble."""
     n = y0.shape[0]
     system = System(generator, action, coords, batch_shape=(n,), kind=kind, args=args)
     ys, y, f0, done = [y0], y0, None, 0  # done: completed steps
+    died = np.full(n, -1)
     outcome, facts = Outcome.NOTHING_TO_DO if len(t) == 1 else Outcome.COMPLETED, {}
     for k in range(len(t) - 1):
         try:
@@ -381,26 +436,46 @@ def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, save):
         except GeneratorError as err:
             outcome, facts = err.outcome, err.facts
             break
-        finite = np.isfinite(result.y.reshape(n, -1)).all(axis=1)
+        y_new, f0 = result.y, result.f_new
+        finite = np.isfinite(y_new.reshape(n, -1)).all(axis=1)
         if not finite.all():
-            outcome = Outcome.TRAJECTORIES_NONFINITE
-            facts = _nonfinite(finite, f"in the step from t = {float(t[k])!r} to {float(t[k + 1])!r}")
-            break
-        y, f0, done = result.y, result.f_new, k + 1
+            died[(died < 0) & ~finite] = k
+            held = died >= 0
+            y_new = np.where(held.reshape((n,) + (1,) * (y.ndim - 1)), y, y_new)
+            f0 = None  # the held trajectories' generator values are stale
+        y, done = y_new, k + 1
         if save == "all":
             ys.append(y)
     if save == "all" or len(t) == 1:
         tt, yy = t[: done + 1], np.stack(ys)
     else:
         tt, yy = np.array([t[0], t[done]]), np.stack([y0, y])
+    if not outcome.success:
+        failures = (EnsembleFailure(indices=np.arange(n) + start, reason=outcome.message(**facts)),)
+        return _ended(tt, yy, system.nfev, method, "numpy", outcome, facts, failures)
+    if (died >= 0).any():
+        stored = np.arange(len(tt)) if save == "all" else np.array([0, len(t) - 1])
+        yy = np.where(_after(stored, died, yy.ndim), np.nan, yy)
+        facts, failures = _lost(died, t, start, save_all=True)
+        return _ended(tt, yy, system.nfev, method, "numpy", Outcome.TRAJECTORIES_NONFINITE,
+                      facts, failures)
     return _ended(tt, yy, system.nfev, method, "numpy", outcome, facts)
 
 
+def _after(stored, died, ndim):
+    """The mask ``(K, N, 1, ...)`` of the stored states after each trajectory's failure:
+    stored step ``stored[k] > died[j] >= 0`` (``stored``: the step index of each stored
+    state)."""
+    mask = (stored[:, None] > died[None, :]) & (died[None, :] >= 0)
+    return mask.reshape(mask.shape + (1,) * (ndim - 2))
+
+
 def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_axis, save, unroll,
-                  devices, block, n=None):
+                  devices, block, n=None, start=0):
     """The trajectories vmapped and compiled, split over ``devices``, in blocks
     (``save="final"``); of the rows of ``y0s`` (and batched ``args``) the first ``n``
-    (default all) are the trajectories, the rest padding."""
+    (default all) are the trajectories, the rest padding; ``start``: the index of the
+    first in the ensemble."""
     jax = rt.load()
     jnp = jax.numpy
     y0 = rt.float_array(y0s)
@@ -418,28 +493,29 @@ def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_ax
     nfev = method.fevals * (len(t) - 1) + int(method.fsal)
     y0 = y0[:n]
     if collect:
-        return _collected(jnp.concatenate([y0[None], out[:, :n]]), t, nfev, method)
+        return _collected(jnp.concatenate([y0[None], out[:, :n]]), t, nfev, method, start)
     out = out.reshape((-1,) + y0.shape[1:])[:n]
     finite = np.asarray(jnp.isfinite(out.reshape(n, -1)).all(axis=1))
     ends, ys = jnp.asarray([t[0], t[-1]]), jnp.stack([y0, out])
     if finite.all():
         return _ended(ends, ys, nfev, method, "jax")
-    return _ended(ends, ys, nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE,
-                  _nonfinite(finite, f"before t = {float(t[-1])!r} (save='all' locates the step)"))
+    facts, failures = _lost(np.where(finite, -1, len(t) - 2), t, start, save_all=False)
+    return _ended(ends, ys, nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE, facts, failures)
 
 
-def _collected(ys, t, nfev, method):
-    """The result of a ``save="all"`` JAX run, ``ys`` ``(K, N, ...)``, cut before the first
-    step in which a trajectory left the finite numbers."""
+def _collected(ys, t, nfev, method, start=0):
+    """The result of a ``save="all"`` JAX run, ``ys`` ``(K, N, ...)``: trajectories are
+    independent under ``vmap``, so one that left the finite numbers stays NaN from that
+    step on while the others run to ``t1``; it is listed in ``failures``."""
     jnp = rt.load().numpy
     finite = np.asarray(jnp.isfinite(ys.reshape(ys.shape[0], ys.shape[1], -1)).all(axis=2))
-    ok = finite.all(axis=1)
     t_j = jnp.asarray(t)
-    if ok.all():
+    if finite.all():
         return _ended(t_j, ys, nfev, method, "jax")
-    k = int(np.argmin(ok))
-    facts = _nonfinite(finite[k], f"in the step from t = {float(t[k - 1])!r} to {float(t[k])!r}")
-    return _ended(t_j[:k], ys[:k], nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE, facts)
+    # the step in which each trajectory first left the finite numbers (-1: never)
+    died = np.where(finite.all(axis=0), -1, np.argmin(finite, axis=0) - 1)
+    facts, failures = _lost(died, t, start, save_all=True)
+    return _ended(t_j, ys, nfev, method, "jax", Outcome.TRAJECTORIES_NONFINITE, facts, failures)
 
 
 def _layout(jax, y0, batched, shared, devices, collect, block):

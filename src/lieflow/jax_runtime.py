@@ -62,8 +62,9 @@ def load(cpu_devices=None):
     the environment variable :data:`CPU_DEVICES_ENV`, else one per core of
     ``os.sched_getaffinity``). It does not when the user chose already (``XLA_FLAGS`` with
     ``--xla_force_host_platform_device_count``, or ``jax_num_cpu_devices`` set), or when
-    JAX's backends started before lieflow loaded it: then a ``RuntimeWarning`` and
-    :func:`cpu_devices_note` say so.
+    JAX's backends started before lieflow loaded it: then :func:`cpu_devices_note` says
+    so, and so does a ``RuntimeWarning`` the first time an ensemble that would use every
+    core runs (:func:`warn_devices_once`).
     """
     if not _modules:
         try:
@@ -77,7 +78,7 @@ def load(cpu_devices=None):
     return _modules[0]
 
 
-_device_notes = []
+_device_notes = {"note": "", "warned": False}  # why JAX has fewer devices than cores
 
 
 def _ask_cpu_devices(jax, count):
@@ -91,17 +92,24 @@ def _ask_cpu_devices(jax, count):
     try:
         jax.config.update("jax_num_cpu_devices", int(count))
     except (RuntimeError, AttributeError) as err:  # backends already started; or an old JAX
-        _device_notes.append(f"JAX started before lieflow could ask for {count} CPU devices, so "
-                             f"it runs on {len(jax.local_devices())} ({type(err).__name__}); "
-                             f"import lieflow's compiled path first, or set XLA_FLAGS="
-                             f"--xla_force_host_platform_device_count={count} before starting "
-                             f"Python ({CPU_DEVICES_ENV}=1 silences this)")
-        warnings.warn(_device_notes[0], RuntimeWarning, stacklevel=3)
+        _device_notes["note"] = (
+            f"JAX started before lieflow could ask for {count} CPU devices, so it runs on "
+            f"{len(jax.local_devices())} ({type(err).__name__}); import lieflow's compiled path "
+            f"first, or set XLA_FLAGS=--xla_force_host_platform_device_count={count} before "
+            f"starting Python ({CPU_DEVICES_ENV}=1 silences this)")
+
+
+def warn_devices_once():
+    """A ``RuntimeWarning`` with :func:`cpu_devices_note`, the first time an ensemble that
+    would use every core finds JAX on fewer devices (one trajectory never needs more)."""
+    if _device_notes["note"] and not _device_notes["warned"]:
+        _device_notes["warned"] = True
+        warnings.warn(_device_notes["note"], RuntimeWarning, stacklevel=4)
 
 
 def cpu_devices_note() -> str:
     """Why JAX runs on fewer CPU devices than cores, or ``""`` (see :func:`load`)."""
-    return _device_notes[0] if _device_notes else ""
+    return _device_notes["note"]
 
 
 def setup(x64=True):

@@ -46,6 +46,7 @@ How the derivatives are computed:
 from __future__ import annotations
 
 import dataclasses
+import inspect
 
 import numpy as np
 
@@ -163,6 +164,7 @@ def linearize(generator, y0, t_span, h=None, n_steps=None, method="rkmk4", actio
                          f"input w); got {noise_dim!r}")
     m = int(noise_dim)
     nominal = _with_noise(generator, args, m, np.zeros(m)) if m else generator
+    _check_signature(generator, args, m)
     t_grid = time_grid(*check_span(t_span), h, n_steps)
     step = abs(t_grid[1] - t_grid[0]) if len(t_grid) > 1 else 1.0
     problem = define(nominal, y0, t_span, step, method, action, coordinates, check, tol,
@@ -177,6 +179,24 @@ def linearize(generator, y0, t_span, h=None, n_steps=None, method="rkmk4", actio
     if resolve_backend(backend, y0) == "jax":
         return _linearize_jax(problem, spec, t_grid, P0, S)
     return _linearize_numpy(problem, spec, t_grid, P0, S, vectorized, fd_step)
+
+
+def _check_signature(generator, args, m):
+    """A ``TypeError`` naming how :func:`linearize` calls the generator, when Python says
+    the generator does not take those arguments (checked without calling it)."""
+    try:
+        signature = inspect.signature(generator)
+    except (TypeError, ValueError):  # a builtin or C callable: nothing to check
+        return
+    given = 2 + (args is not None) + (m > 0)
+    try:
+        signature.bind(*range(given))
+    except TypeError:
+        call = "generator(t, y" + (", args" if args is not None else "") + (", w" if m else "") + ")"
+        hint = (f"with noise_dim={m} the noise input w ({m},) comes last" if m else
+                "a generator that takes a noise input w needs noise_dim=len(w)")
+        raise TypeError(f"linearize calls {call}, which {generator!r} does not accept ({hint}); "
+                        f"its signature is {signature}") from None
 
 
 def _covariances(P0, S, d, m):
@@ -194,6 +214,10 @@ def _covariances(P0, S, d, m):
             raise ValueError(f"{name} must be a finite ({k}, {k}) matrix; got shape {M.shape}")
         if not np.allclose(M, M.T, rtol=1e-12, atol=0.0):
             raise ValueError(f"{name} must be symmetric (a covariance)")
+        eig = np.linalg.eigvalsh(M)
+        if eig[0] < -1e-12 * max(abs(eig[-1]), np.finfo(float).tiny):  # round-off allowed
+            raise ValueError(f"{name} must be positive semidefinite (a covariance); its smallest "
+                             f"eigenvalue is {eig[0]:.3g}")
         out.append(M)
     return tuple(out)
 

@@ -289,9 +289,9 @@ class Strapdown:
         steps = np.diff(t)
         if not np.all(steps > 0):
             k = int(np.argmax(~(steps > 0)))
-            raise ValueError(f"sample times must be strictly increasing: t[{k}] = {t[k]!r} is "
-                             f"followed by t[{k + 1}] = {t[k + 1]!r} (sort the samples and drop "
-                             "duplicates)")
+            raise ValueError(f"sample times must be strictly increasing: t[{k}] = "
+                             f"{float(t[k])!r} is followed by t[{k + 1}] = {float(t[k + 1])!r} "
+                             "(sort the samples and drop duplicates)")
         n = len(t)
         zero = np.zeros(3)
         self.t = t
@@ -304,7 +304,7 @@ class Strapdown:
 
     def __repr__(self):
         return (f"Strapdown({len(self.t)} samples on [{self.t[0]:g}, {self.t[-1]:g}] s, "
-                f"gravity {tuple(self.gravity)})")
+                f"gravity {tuple(float(g) for g in self.gravity)})")
 
     # --- the generator of one solve over the whole span (linear interpolation) ----------
     def inputs(self, t):

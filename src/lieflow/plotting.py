@@ -9,6 +9,7 @@ before it computes anything.
 from __future__ import annotations
 
 import importlib
+from pathlib import Path
 from typing import Callable
 
 import numpy as np
@@ -101,7 +102,8 @@ def finish(fig, title=None, path=None, dpi: int = 120, announce: bool = False):
     title : str, optional
         The figure's title (``suptitle``).
     path : str or path-like, optional
-        File to write; its suffix picks the format.
+        File to write; its suffix picks the format (none: ``.png`` is added, as
+        matplotlib does, and the path printed is the file written).
     dpi : int
     announce : bool
         Print ``wrote PATH`` after saving.
@@ -117,6 +119,8 @@ def finish(fig, title=None, path=None, dpi: int = 120, announce: bool = False):
     if title:
         fig.suptitle(title)
     if path is not None:
+        path = Path(path)
+        path = path if path.suffix else path.with_suffix(".png")
         fig.savefig(path, dpi=dpi)
         if announce:
             print(f"wrote {path}")

@@ -40,13 +40,22 @@ def _values(quantity, sol):
 class QuantityReducer:
     """The base of the reducers of one quantity (the module docstring's ``quantity(t, y)``).
 
+    Trajectories lost on the way (NaN after the step where they left the finite numbers,
+    listed in the result's ``failures``) give NaN quantities: :class:`Moments` and
+    :class:`Extrema` leave them out, :class:`Histogram` counts them apart, :class:`Gather`
+    keeps them as NaN.
+
     Parameters
     ----------
-    quantity : callable
-        ``quantity(t, y) -> (n,)`` or ``(n, d)``, one value per trajectory of a chunk.
+    quantity : callable, optional
+        ``quantity(t, y) -> (n,)`` or ``(n, d)``, one value per trajectory of a chunk;
+        default :func:`final_state`.
     """
 
-    def __init__(self, quantity):
+    #: whether the reducer needs every step stored (``save="all"``)
+    needs_steps = False
+
+    def __init__(self, quantity=final_state):
         self.quantity = quantity
 
     def values(self, sol):
@@ -71,12 +80,12 @@ class Moments(QuantityReducer):
         ``quantity(t, y) -> (n,)`` or ``(n, d)``; default :func:`final_state`.
     """
 
-    def __init__(self, quantity=final_state):
-        super().__init__(quantity)
-
     def chunk(self, sol, start):
         x = self.values(sol)
         x = x.reshape(x.shape[0], -1)
+        x = x[np.isfinite(x).all(axis=1)]  # lost trajectories left out
+        if x.shape[0] == 0:
+            return 0, np.zeros(x.shape[1]), np.zeros((x.shape[1], x.shape[1]))
         mean = x.mean(axis=0)
         d = x - mean
         return x.shape[0], mean, d.T @ d
@@ -85,12 +94,16 @@ class Moments(QuantityReducer):
     def combine(a, b):
         (na, ma, sa), (nb, mb, sb) = a, b
         n = na + nb
+        if n == 0:
+            return a
         delta = mb - ma
         return n, ma + delta * (nb / n), sa + sb + np.outer(delta, delta) * (na * nb / n)
 
     @staticmethod
     def finish(partial):
         n, mean, m2 = partial
+        if n == 0:
+            mean = np.full_like(mean, np.nan)
         return {"count": n, "mean": mean, "cov": m2 / (n - 1) if n > 1 else np.full_like(m2, np.nan)}
 
 
@@ -105,8 +118,11 @@ class Extrema(QuantityReducer):
 
     def chunk(self, sol, start):
         x = self.values(sol)
-        lo, hi = np.argmin(x, axis=0), np.argmax(x, axis=0)
-        return (np.min(x, axis=0), lo + start, np.max(x, axis=0), hi + start)
+        ok = np.isfinite(x)  # lost trajectories left out: +-inf never wins
+        lo, hi = np.argmin(np.where(ok, x, np.inf), axis=0), np.argmax(np.where(ok, x, -np.inf), axis=0)
+        lo_x, hi_x = np.take_along_axis(x, lo[None], 0)[0], np.take_along_axis(x, hi[None], 0)[0]
+        none = ~ok.any(axis=0)
+        return (np.where(none, np.inf, lo_x), lo + start, np.where(none, -np.inf, hi_x), hi + start)
 
     @staticmethod
     def combine(a, b):
@@ -141,7 +157,10 @@ class Histogram(QuantityReducer):
             raise ValueError("bins must be at least two increasing edges")
 
     def chunk(self, sol, start):
-        x = self.values(sol).reshape(-1)
+        x = self.values(sol)
+        if x.ndim != 1:
+            raise ValueError(f"a Histogram's quantity(t, y) must return one value per trajectory, "
+                             f"(n,); got shape {x.shape}")
         counts = np.histogram(x[np.isfinite(x)], self.edges)[0]
         return np.concatenate([counts, [np.sum(x < self.edges[0]), np.sum(x > self.edges[-1]),
                                         np.sum(np.isnan(x))]])
@@ -191,6 +210,8 @@ class CrossingTimes(Gather):
         Any crossing, rising only (negative to positive) or falling only, as in
         ``scipy.integrate.solve_ivp``.
     """
+
+    needs_steps = True
 
     def __init__(self, event, direction=0):
         if direction not in (0, 1, -1):

@@ -92,7 +92,7 @@ DEFAULT_FORMULATION = "direct"
 #: Options of :func:`lieflow.solve.solve` that :func:`solve_second_order` passes on as
 #: they are; ``dense_output`` and ``events`` are translated (they see ``(g, w)``).
 SOLVE_OPTIONS = frozenset({"rtol", "atol", "first_step", "max_step", "max_steps", "t_eval",
-                           "unroll", "buffer"})
+                           "unroll", "buffer", "args"})
 #: Options of :func:`lieflow.solve_ensemble` that :func:`solve_second_order_ensemble`
 #: passes on as they are.
 ENSEMBLE_OPTIONS = frozenset({"n_steps", "save", "args_axis", "tol", "unroll", "devices",
@@ -210,7 +210,8 @@ class TangentBundle:
         return self.group.join_vector([v, u])
 
     def generator(self, accel):
-        """The generator ``(t, y) -> (w, accel(t, g, w))`` of the action (module docstring).
+        """The generator ``(t, y[, args]) -> (w, accel(t, g, w[, args]))`` of the action
+        (module docstring).
 
         ``accel`` failures are reported as :class:`~lieflow.methods.GeneratorError`
         naming ``accel`` and the time, which :func:`~lieflow.solve.solve` turns into
@@ -218,10 +219,10 @@ class TangentBundle:
         """
         dim = self.G.dim
 
-        def xi(t, y):
+        def xi(t, y, *args):  # args: lf.solve's parameters, passed on to accel
             g, w = self.unpack(y)
             try:
-                a = np.asarray(accel(t, g, w), dtype=float)
+                a = np.asarray(accel(t, g, w, *args), dtype=float)
             except Exception as err:  # the user's function: name it and the time
                 raise GeneratorError(Outcome.GENERATOR_RAISED, who="accel", t=float(t),
                                      error=f"{type(err).__name__}: {err}") from err
@@ -384,7 +385,8 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     **options
         Passed to :func:`lieflow.solve.solve` (names in :data:`SOLVE_OPTIONS`): ``rtol``,
         ``atol``, ``first_step``, ``max_step``, ``max_steps`` for adaptive steps, and
-        ``t_eval`` for states at given times (interpolated on ``TG``), ``unroll`` and
+        ``t_eval`` for states at given times (interpolated on ``TG``), ``args``
+        (parameters: ``accel`` is then called as ``accel(t, g, w, args)``), ``unroll`` and
         ``buffer`` for the compiled path. Also
         ``dense_output=True`` (``sol.sol(t)`` returns ``(g, w)``) and ``events``:
         functions ``event(t, g, w) -> float`` with SciPy's ``terminal`` and
@@ -477,9 +479,9 @@ class SecondOrderEnsembleSolution(EnsembleSolution):
 
     Attributes
     ----------
-    g : (K, N, *G.point_shape) array
+    g : array of shape ``(K, N, *G.point_shape)``
         Configurations, time first, then trajectories.
-    w : (K, N, dim) array
+    w : array of shape ``(K, N, dim)``
         Velocities.
     formulation : str
     t, y, nfev, outcome, message, method, backend, success, status
@@ -512,8 +514,8 @@ def solve_second_order_ensemble(accel, g0s, w0s, t_span, h=None, group=None, met
         it gets the whole batch, ``g`` ``(N, *G.point_shape)`` and ``w`` ``(N, dim)``, and
         returns ``(N, dim)`` (write it with ``...`` indexing); on the JAX backend one
         trajectory's ``g``, ``w`` (``jax.vmap``), traceable.
-    g0s : (N, *G.point_shape) array_like
-    w0s : (N, dim) array_like
+    g0s : array_like of shape ``(N, *G.point_shape)``
+    w0s : array_like of shape ``(N, dim)``
     t_span, h, group, method, rates, side, formulation, coordinates :
         As for :func:`solve_second_order` (embedded methods run at fixed steps here).
     args, backend :
