@@ -163,7 +163,7 @@ def linearize(generator, y0, t_span, h=None, n_steps=None, method="rkmk4", actio
         raise ValueError(f"noise_dim must be an int >= 0 (the size of the generator's noise "
                          f"input w); got {noise_dim!r}")
     m = int(noise_dim)
-    nominal = _with_noise(generator, args, m, np.zeros(m)) if m else generator
+    nominal = _with_noise(generator, args, np.zeros(m)) if m else generator
     _check_signature(generator, args, m)
     t_grid = time_grid(*check_span(t_span), h, n_steps)
     step = abs(t_grid[1] - t_grid[0]) if len(t_grid) > 1 else 1.0
@@ -222,7 +222,7 @@ def _covariances(P0, S, d, m):
     return tuple(out)
 
 
-def _with_noise(generator, args, m, w):
+def _with_noise(generator, args, w):
     """``generator`` with its noise input bound to ``w``: ``(t, y) -> xi``."""
     if args is None:
         return lambda t, y: generator(t, y, w)
@@ -240,7 +240,7 @@ class _Spec:
     def system(self, problem, w, system_type=System, batch_shape=()):
         """The problem's generator with noise ``w`` (``(m,)`` or ``(B, m)``) bound."""
         if self.m:
-            return system_type(_with_noise(self.generator, self.args, self.m, w), problem.action,
+            return system_type(_with_noise(self.generator, self.args, w), problem.action,
                                problem.coordinates, batch_shape, problem.kind)
         return system_type(self.generator, problem.action, problem.coordinates, batch_shape,
                            problem.kind, self.args)
