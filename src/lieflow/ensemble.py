@@ -28,9 +28,14 @@ from .groups.base import default_tol
 from .validation import (check_callable, check_count, check_not_traced, check_span,
                          resolve_backend)
 
-#: Below this many trajectories per process, the NumPy backend stays in one process: a
-#: forked process costs about as much as a few hundred trajectory-steps.
+#: The NumPy backend forks a process per core only where each gets at least ``MIN_CHUNK``
+#: trajectories (a step's cost is per array operation, so smaller batches gain little)
+#: and ``MIN_WORK`` trajectory-steps (about a second of one core's work: forking the
+#: processes and collecting their states measured about 0.4 s per run on 2 cores, so
+#: 600 one-second multirotor flights ran 0.94 times as fast on both cores as on one, and
+#: 2048 ten-second flights 1.84 times; ``benchmarks/ensemble_scaling.py``).
 MIN_CHUNK = 256
+MIN_WORK = 100_000
 
 
 def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
@@ -95,8 +100,9 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         On a GPU pass a large value (e.g. ``block=N``) to keep the whole batch in flight.
     workers : int, optional
         On one machine, how many run at once: default every core. NumPy: processes forked
-        from this one, each solving chunks of the batch (from ``MIN_CHUNK = 256``
-        trajectories each; fewer trajectories stay in one process), except in a process
+        from this one, each solving chunks of the batch (where each gets ``MIN_CHUNK =
+        256`` trajectories and ``MIN_WORK = 10^5`` trajectory-steps; a smaller run stays
+        in one process, where it is faster), except in a process
         that imported JAX, which cannot fork safely (there, ``backend="jax"`` uses every
         core); JAX: the first ``workers`` devices. ``workers=1``: one process, one device. The result's
         ``workers`` says how many ran. Ignored with ``client``.
@@ -183,7 +189,7 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
 
         execute, workers, size = executor(client, n, chunk_size, retries)
     else:
-        execute, workers, size = _local_plan(backend, n, workers, chunk_size, devices)
+        execute, workers, size = _local_plan(backend, n, len(t) - 1, workers, chunk_size, devices)
         if backend == "jax":
             solver = replace(solver, devices=_devices(devices, workers))
     whole = y0s if backend == "jax" and size >= n else y0_np
@@ -220,7 +226,7 @@ def _named(value):
     return value
 
 
-def _local_plan(backend, n, workers, chunk_size, devices):
+def _local_plan(backend, n, steps, workers, chunk_size, devices):
     """``(execute, workers, chunk size)`` of a run on this machine (see :func:`solve_ensemble`)."""
     if workers is not None:
         workers = check_count(workers, "workers")
@@ -235,7 +241,7 @@ def _local_plan(backend, n, workers, chunk_size, devices):
     if not chunking.forkable():
         used = 1
     elif workers is None:
-        used = max(1, min(chunking.available_cores(), n // MIN_CHUNK))
+        used = max(1, min(chunking.available_cores(), n // MIN_CHUNK, n * steps // MIN_WORK))
     else:
         used = workers
     size = chunk_size or math.ceil(n / used)
