@@ -127,8 +127,16 @@ def jax_part(size, repeats):
 
 def cluster_part(size, repeats, chunks):
     """Parts 3 and 4 on a 2-worker LocalCluster."""
+    import dask
     from dask.distributed import Client, LocalCluster
 
+    # Dask starts its workers with MALLOC_TRIM_THRESHOLD_=65536; setting it turns off
+    # glibc's adaptive mmap threshold, so every temporary above 128 KiB (a batch's stage
+    # values) is mapped and unmapped anew, and a Lie group step costs about twice the CPU
+    # time. The workers here start without it (the README says so to cluster users)
+    environ = dict(dask.config.get("distributed.nanny.pre-spawn-environ"))
+    environ.pop("MALLOC_TRIM_THRESHOLD_", None)
+    dask.config.set({"distributed.nanny.pre-spawn-environ": environ})
     cluster = LocalCluster(n_workers=2, processes=True, threads_per_worker=1, host="127.0.0.1",
                            dashboard_address=None)
     rows = []
