@@ -11,8 +11,9 @@ lieflow invents no cluster: it hands the chunks of an ensemble to an existing
 * A worker that dies takes its running tasks with it: the scheduler reruns them on
   another worker (Dask's own rule, up to ``distributed.scheduler.allowed-failures``
   deaths per task); a task that raises is rerun ``retries`` times, then its error is
-  raised here. A generator that raises or goes NaN is no error: its chunk ends and says
-  so (``EnsembleSolution.failures``).
+  raised here. A generator that raises, or a trajectory that goes NaN, is no error: the
+  chunk ends, or the trajectory is lost, and the result says so
+  (``EnsembleSolution.failures``).
 * A worker computes with one CPU device for JAX and one thread for NumPy: Dask's worker
   threads are the unit of parallelism.
 

@@ -144,11 +144,14 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
 
     Notes
     -----
-    A failure (the generator raised, or a trajectory became NaN/inf) ends the batch in
-    which it happened: in one chunk, the result keeps the steps before it (success=False,
-    the message names the time). In several chunks, each chunk runs to its own end: the
-    states of a chunk that ended early are NaN after its last finite step, and
-    ``failures`` lists its trajectories with the reason (never dropped silently).
+    A trajectory that leaves the finite numbers is lost alone: its states are NaN after
+    the step where it did, the others run to ``t1``, and ``failures`` lists it with that
+    step (success=False; on NumPy and JAX alike, and whatever the chunking). A generator
+    that raises ends the chunk it ran in: in one chunk, the result keeps the steps before
+    it (the message names the time); in several, the other chunks run to their end, the
+    states of that chunk are NaN after its last finite step, and ``failures`` lists its
+    trajectories with the reason (never dropped silently). Reducers summarise the chunks
+    that ran to ``t1``, without their lost trajectories.
     """
     check_not_traced(y0s, t_span, h, args)
     backend = resolve_backend(backend, y0s)
