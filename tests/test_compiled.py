@@ -694,3 +694,29 @@ def test_solve_under_a_jax_transformation_points_to_integrate():
     grad = jax.grad(lambda a: lf.integrate(lambda t, y, a: a * ex23_jax(t, y), example23.Y0,
                                            0.0, 1.0, 10, action=action, args=a)[0, 0])(1.0)
     assert np.isfinite(float(grad))
+
+
+
+@pytest.mark.parametrize("shapes", [((9, 9), (9, 9)), ((9, 6), (6, 6)), ((15, 5, 5), (5, 5))])
+def test_small_matmul_stays_in_the_compiled_loop(shapes):
+    """lieflow._backend.matmul: ``a @ b`` (to round-off: the same products, summed in
+    another order), which XLA:CPU does not hand to its YNNPACK library fusion, so a loop
+    that multiplies 9 x 9 covariances is compiled into one function."""
+    from lieflow._backend import matmul
+
+    jax_runtime.setup()
+    rng = np.random.default_rng(3)
+    a, b = rng.standard_normal(shapes[0]), rng.standard_normal(shapes[1])
+    assert np.array_equal(matmul(a, b), a @ b)  # NumPy: its own product
+    x, y = jax.numpy.asarray(a), jax.numpy.asarray(b)
+    # k products summed: each sum's round-off is below k eps times the sum of |terms|
+    bound = shapes[1][0] * np.finfo(float).eps * (np.abs(a) @ np.abs(b))
+    assert (np.abs(np.asarray(matmul(x, y)) - a @ b) <= bound).all()
+
+    def loop(product):
+        return jax.jit(lambda x, y: jax.lax.scan(lambda c, _: (product(c, y) * 0.5 + x, None),
+                                                 x, None, length=4)[0])
+
+    assert "__ynn_fusion" not in loop(matmul).lower(x, y).compile().as_text()
+    if shapes[0] == (9, 9):  # why the helper exists: XLA's own 9 x 9 dot is a library call
+        assert "__ynn_fusion" in loop(jax.numpy.matmul).lower(x, y).compile().as_text()

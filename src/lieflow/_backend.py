@@ -43,6 +43,21 @@ def asarray(x, xp=None):
     return a
 
 
+def matmul(a, b):
+    """``a @ b`` for (stacks of) small matrices, ``(..., n, k) @ (..., k, p)``; on JAX
+    written as a broadcast product summed over ``k``.
+
+    XLA:CPU (JAX 0.10) hands a dot whose matrices reach 8 on a side (or whose flattened
+    batch does) to its YNNPACK library fusion, and a compiled loop that contains one is
+    not compiled into one function (the small-loop hoisting that
+    :data:`lieflow.jax_runtime.LOOP_FLAG` enables skips it): every kernel of the step is
+    then dispatched on its own. A 9 x 9 product in a ``lax.scan`` took 558 ns per step
+    as a dot and 66 ns as this sum (measured). NumPy keeps its matrix product.
+    """
+    if type(a) is np.ndarray and type(b) is np.ndarray:
+        return a @ b
+    return (a[..., :, :, None] * b[..., None, :, :]).sum(axis=-2)
+
 
 class _Floats:
     """Marker namespace of :func:`kernel_namespace`: every input is one float64 NumPy vector."""

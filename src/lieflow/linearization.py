@@ -54,7 +54,7 @@ import inspect
 import numpy as np
 
 from . import jax_runtime as rt
-from ._backend import namespace
+from ._backend import matmul, namespace
 from .actions import LeftAction, RightAction
 from .grid import time_grid
 from .methods import GeneratorError, System
@@ -90,11 +90,11 @@ def difference(group, ybar, y, perturbation):
 def accumulate(xp, F, G, h, Phi, P, S):
     """One step of ``Phi <- F Phi`` and ``P <- F P F^T + G (S/h) G^T`` on namespace ``xp``;
     ``P`` (and ``S``, ``G``) may be None."""
-    Phi = F @ Phi
+    Phi = matmul(F, Phi)
     if P is not None:
-        P = F @ P @ F.T
+        P = matmul(matmul(F, P), F.T)
         if S is not None:
-            P = P + G @ (S / xp.abs(h)) @ G.T
+            P = P + matmul(matmul(G, S / xp.abs(h)), G.T)
     return Phi, P
 
 
