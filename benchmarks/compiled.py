@@ -8,7 +8,10 @@ runs; process CPU time alongside, which other work on the machine inflates less)
    else (rkmk4 with its arithmetic taken out: each stage's point is ``y`` plus a multiple
    of ``hat`` of the previous stage's value, so that the calls are made in sequence, as in
    the method). ``lf.integrate`` with ``rkmk4``, ``rk4`` and ``rkmk4_opt`` over the same
-   10^4 steps, for ``unroll`` 1, 2 and 4, timed round-robin with the bare loop; the ratio
+   10^4 steps inside a ``jax.jit`` (the full kernels), and ``rkmk4`` called as it is
+   (``rkmk4 as called``: lieflow's series-only kernels first,
+   :func:`lieflow.jax_runtime.speculate`), for ``unroll`` 1, 2 and 4, timed round-robin
+   with the bare loop; the ratio
    of each step to the bare step (wall and CPU time), and the kernels XLA runs per step
    (:func:`kernels_per_step`: ``fusion`` and ``dot`` instructions and ``copy``-es in the
    compiled loop's body, divided by ``unroll``);
@@ -78,6 +81,8 @@ jnp = jax.numpy
 
 import lieflow as lf  # noqa: E402  (after JAX's set-up, though lieflow would not import JAX)
 from lieflow._backend import namespace  # noqa: E402
+from lieflow.compiled import compiled_march  # noqa: E402
+from lieflow.problem import bind  # noqa: E402
 from lieflow.examples import example23 as ex  # noqa: E402
 
 REPEATS = 3
@@ -194,6 +199,16 @@ def overhead(repeats):
 
             fn = jax.jit(run)  # what lf.integrate compiles, here with the HLO at hand
             jobs[method] = (lambda fn=fn: fn(y0), kernels_per_step(run, (y0,), unroll))
+        # lf.integrate called as it is (not inside a jit): rkmk4 runs lieflow's series-only
+        # kernels first (lieflow.jax_runtime.speculate), the same numbers here
+        t = jnp.linspace(0.0, ex.T1, n + 1)
+        action, rkmk4, coords = bind(ACTION, "rkmk4", "exp")
+        series = compiled_march(literal, rkmk4, action, coords, "element", unroll, False, False,
+                                True)
+        jobs["rkmk4 as called"] = (
+            lambda: lf.integrate(literal, y0, 0.0, ex.T1, n, method="rkmk4", action=ACTION,
+                                 unroll=unroll),
+            kernels_per_step(lambda y: series(y, t, None).final, (y0,), unroll))
         best = {name: [np.inf, np.inf] for name in jobs}
         for name, (call, _) in jobs.items():
             jax.block_until_ready(call())  # compile
@@ -208,7 +223,7 @@ def overhead(repeats):
                          "ratio": best[name][0] / best["bare"][0],
                          "cpu_ratio": best[name][1] / best["bare"][1], "kernels": kernels})
             r = rows[-1]
-            print(f"  unroll {unroll} {name:9s}: {r['us_per_step']:6.3f} us/step (cpu "
+            print(f"  unroll {unroll} {name:15s}: {r['us_per_step']:6.3f} us/step (cpu "
                   f"{r['cpu_us_per_step']:.3f}), / bare {r['ratio']:.2f} (cpu {r['cpu_ratio']:.2f}); "
                   f"kernels per step {kernels['fusion']:.0f} fusions + {kernels['dot']:.0f} dots + "
                   f"{kernels['copy']:.1f} copies", flush=True)
@@ -463,7 +478,7 @@ def main(argv=None):
     # a measure of the loop's cost there
     summary["against_bare"] = {
         name: min((r for r in bare if r["loop"] == name), key=lambda r: r["ratio"])
-        for name in ("rkmk4", "rk4", "rkmk4_opt")}
+        for name in ("rkmk4", "rkmk4 as called", "rk4", "rkmk4_opt")}
     print("\nagainst the bare loop (best unroll, wall time): " + ", ".join(
         f"{name} {r['ratio']:.2f}x (unroll {r['unroll']}, {r['kernels']['total']:.0f} kernels)"
         for name, r in summary["against_bare"].items()) + " (targets: rkmk4 <= 2.5, rk4 <= 1.5)")

@@ -720,3 +720,118 @@ def test_small_matmul_stays_in_the_compiled_loop(shapes):
     assert "__ynn_fusion" not in loop(matmul).lower(x, y).compile().as_text()
     if shapes[0] == (9, 9):  # why the helper exists: XLA's own 9 x 9 dot is a library call
         assert "__ynn_fusion" in loop(jax.numpy.matmul).lower(x, y).compile().as_text()
+
+
+# -- speculation: lieflow's series-only kernels first (lieflow.jax_runtime.speculate) ----------
+
+def _entrywise(G):
+    """A traceable generator of ``G`` from the point's entries, any point shape."""
+    n_point = len(G.point_shape)
+
+    def generator(t, y):
+        entries = y.reshape(y.shape[:y.ndim - n_point] + (-1,))
+        pick = [(3 * j + 1) % entries.shape[-1] for j in range(G.dim)]
+        return jax.numpy.sin(2.0 * entries[..., pick]) + 0.3 * jax.numpy.cos(t)
+
+    return generator
+
+
+def test_series_only_coefficients_are_the_series_below_the_bound_and_nan_above():
+    from lieflow.groups import coefficients as coef
+
+    jax_runtime.setup()
+    jnp = jax.numpy
+    below = np.r_[0.0, np.geomspace(1e-20, coef.SERIES_BOUND2, 400, endpoint=False)]
+    above = np.r_[coef.SERIES_BOUND2, np.geomspace(coef.SERIES_BOUND2, 40.0, 50)[1:], np.inf]
+    theta2 = jnp.asarray(np.r_[below, above])
+    for c in coef.ALL + (coef.se3_c_prime, coef.se3_d_prime, coef.half_cot_prime):
+        full = np.asarray(c(theta2))
+        series = np.asarray(c.series_alone(theta2, jnp))
+        np.testing.assert_array_equal(series[:len(below)], full[:len(below)])  # bit for bit
+        assert np.isnan(series[len(below):]).all(), c
+        with coef.series_only():  # traced anew (a new function): the series alone
+            traced = np.asarray(jax.jit(lambda x: c(x))(theta2))
+        np.testing.assert_array_equal(traced[:len(below)], full[:len(below)])
+        assert np.isnan(traced[len(below):]).all(), c
+    # the one-angle kernel of SO(3) and SE_2(3), and its derivative
+    which = coef.ALL
+    full = jax.jit(lambda x: jnp.stack(coef.together(x, which)))
+    with coef.series_only():
+        series = jax.jit(lambda x: jnp.stack(coef.together(x, which)))
+        s_val, s_dot = jax.jvp(lambda x: jnp.stack(coef.together(x, which)), (theta2,),
+                               (jnp.ones_like(theta2),))
+    f_val, f_dot = jax.jvp(lambda x: jnp.stack(coef.together(x, which)), (theta2,),
+                           (jnp.ones_like(theta2),))
+    n = len(below)
+    np.testing.assert_array_equal(np.asarray(series(theta2))[:, :n], np.asarray(full(theta2))[:, :n])
+    np.testing.assert_array_equal(np.asarray(s_val)[:, :n], np.asarray(f_val)[:, :n])
+    np.testing.assert_array_equal(np.asarray(s_dot)[:, :n], np.asarray(f_dot)[:, :n])
+    assert np.isnan(np.asarray(s_val)[:, n:]).all() and np.isnan(np.asarray(s_dot)[:, n:]).all()
+    assert not np.isnan(np.asarray(f_val)[:, n:-1]).any()  # the full kernels: outside the mode
+
+
+SPECULATED = ["rkmk4", "rkmk87", "lie_euler", "rkmk6"]
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("case", [c for c in __import__("group_list").GROUPS if c.group.traceable],
+                         ids=lambda c: c.id)
+def test_series_only_march_is_the_full_march_bit_for_bit(case, side):
+    """Small steps (every angle below the bound): the speculative compiled march gives the
+    full kernels' states, on every traceable group of the suite: the same formulas, but
+    XLA may fuse them otherwise once the closed forms are gone (measured: SO(3) bit for
+    bit, SE(3), SE_2(3) and S3 x| s3 within 2 ulp over 20 steps; 8 ulp allowed)."""
+    from lieflow.problem import bind
+
+    jax_runtime.setup()
+    G = case.group
+    y0 = jax.numpy.asarray(G.exp(0.5 * np.random.default_rng(3).normal(size=G.dim)))
+    t = jax.numpy.linspace(0.0, 0.2, 21)  # steps of 0.01: stage angles of a few 0.01
+    for name in SPECULATED:
+        action, method, coords = bind(lf.LeftAction(G) if side == "left" else lf.RightAction(G),
+                                      name, "exp")
+        runs = [compiled.compiled_march(_entrywise(G), method, action, coords, "element", 1,
+                                        True, False, series)(y0, t, None) for series in (False, True)]
+        assert bool(runs[1].finite.all()), name
+        full = np.asarray(runs[0].states)
+        np.testing.assert_allclose(np.asarray(runs[1].states), full, rtol=0,
+                                   atol=8 * np.finfo(float).eps * np.abs(full).max())
+        if G is lf.SO3:
+            np.testing.assert_array_equal(np.asarray(runs[1].states), full)
+
+
+def test_speculation_falls_back_to_the_full_kernels_and_remembers():
+    jax_runtime.setup()
+    G, action = lf.SO3, lf.LeftAction(lf.SO3)
+    y0 = lf.SO3.exp(np.array([0.3, -0.2, 0.4]))
+
+    def dropping(t, y):
+        # a generator that drops NaN from its input: a NaN stage point gives a finite value
+        xi = _entrywise(G)(t, y)
+        return jax.numpy.where(jax.numpy.isnan(y[0, 0]), 0.0, xi)
+
+    for gen in (_entrywise(G), dropping):
+        small = lf.solve(gen, y0, (0.0, 1.0), h=0.01, action=action, backend="jax")
+        # steps of 0.5: stage angles near 0.5, beyond the series: the full kernels' numbers
+        big = lf.solve(gen, y0, (0.0, 3.0), h=0.5, action=action, backend="jax")
+        full = compiled.compiled_march(gen, METHODS["rkmk4"], action, lf.problem.bind(
+            action, "rkmk4", "exp")[2], "element", 1, True)(jax.numpy.asarray(y0),
+                                                            jax.numpy.asarray(big.t), None)
+        assert small.success and big.success
+        np.testing.assert_array_equal(np.asarray(big.y), np.asarray(full.states))
+        np.testing.assert_allclose(np.asarray(big.y)[-1],
+                                   lf.solve(gen, y0, (0.0, 3.0), h=0.5, action=action).y[-1],
+                                   rtol=0, atol=1e-14)  # NumPy's numbers, to round-off
+    # each generator's solver fell back once and now runs the full kernels first
+    assert sum(1 for key in jax_runtime._FULL_ONLY if key[1] in (dropping,)) == 1
+
+
+def test_an_ensemble_with_a_large_angle_is_the_full_ensemble():
+    jax_runtime.setup()
+    G, action = lf.SO3, lf.LeftAction(lf.SO3)
+    y0s = lf.SO3.exp(0.5 * np.random.default_rng(3).normal(size=(5, 3)))
+    gen = _entrywise(G)
+    ens = lf.solve_ensemble(gen, y0s, (0.0, 2.0), h=0.4, action=action, backend="jax")
+    for i in range(5):
+        one = lf.solve(gen, y0s[i], (0.0, 2.0), h=0.4, action=action)
+        np.testing.assert_allclose(np.asarray(ens.y)[:, i], one.y, rtol=0, atol=1e-14)

@@ -28,11 +28,13 @@ import numpy as np
 from . import control
 from . import jax_runtime as rt
 from .grid import equal_steps, step_times
+from .groups import coefficients
+from .methods import RKMK
 from .outcomes import Outcome
 from .problem import bind
 from .recorder import Recorder, StepFailure, locate_nonfinite
 from .result import Solution
-from .validation import check_callable, check_count
+from .validation import check_callable, check_count, traced
 
 
 class March(NamedTuple):
@@ -72,13 +74,16 @@ def march(system, method, y0, t, unroll=1, collect=False, keep_data=False) -> Ma
     return March(y, states, data, jnp.isfinite(states.reshape(states.shape[0], -1)).all(axis=1))
 
 
-def compiled_march(generator, method, action, coords, kind, unroll, collect, keep_data=False):
+def compiled_march(generator, method, action, coords, kind, unroll, collect, keep_data=False,
+                   series=False):
     """A jitted ``(y0, t, args) -> March``; only the solver's (``collect``) is always called
-    outside a trace, so only it gets the CPU compiler options."""
+    outside a trace, so only it gets the CPU compiler options. ``series``: traced under
+    :func:`lieflow.groups.coefficients.series_only` (for :func:`lieflow.jax_runtime.speculate`)."""
 
     def run(y0, t, args):
-        system = rt.JaxSystem(generator, action, coords, kind=kind, args=args)
-        return march(system, method, y0, t, unroll, collect, keep_data)
+        with coefficients.series_only(series):
+            system = rt.JaxSystem(generator, action, coords, kind=kind, args=args)
+            return march(system, method, y0, t, unroll, collect, keep_data)
 
     return rt.jit(run, top_level=collect)
 
@@ -89,7 +94,9 @@ def integrate(generator, y0, t0, t1, n_steps, method="rkmk4", action=None, coord
 
     Pure and traceable: use it inside ``jax.jit``, ``jax.vmap`` and ``jax.grad`` (with
     respect to ``y0``, ``t0``, ``t1`` and ``args``). Called outside a trace it compiles
-    once per generator, method, action, point shape and ``n_steps``, and reuses that.
+    once per generator, method, action, point shape and ``n_steps``, and reuses that; an
+    RKMK method then runs lieflow's series-only kernels first
+    (:func:`lieflow.jax_runtime.speculate`), and the call waits for its result.
 
     Parameters
     ----------
@@ -118,9 +125,14 @@ def integrate(generator, y0, t0, t1, n_steps, method="rkmk4", action=None, coord
     n_steps = check_count(n_steps, "n_steps (a Python int: it fixes the loop length)")
     check_callable(generator, "generator", "generator(t, y)")
     y0 = rt.float_array(y0)
-    run = rt.cached(compiled_march, generator, method, action, coords, action.point_kind(y0),
-                    int(unroll), False)
-    return run(y0, equal_steps(t0, t1, n_steps, rt.load().numpy), args).final
+    t = equal_steps(t0, t1, n_steps, rt.load().numpy)
+    key = (generator, method, action, coords, action.point_kind(y0), int(unroll), False, False)
+    if traced(y0, t0, t1, args):  # inside the user's jit, vmap or grad: the full kernels
+        return rt.cached(compiled_march, *key)(y0, t, args).final
+    # called as it is: the series-only kernels first (lieflow.jax_runtime.speculate)
+    return rt.speculate(compiled_march, key, lambda run: run(y0, t, args),
+                        lambda out: bool(rt.load().numpy.isfinite(out.final).all()),
+                        speculates(method)).final
 
 
 class Steps(NamedTuple):
@@ -170,14 +182,27 @@ def solve_compiled(problem, unroll=1, buffer=1024) -> Solution:
                     n_steps=len(steps.t) - 1, n_rejected=steps.rejected)
 
 
+def speculates(method) -> bool:
+    """Whether fixed steps of ``method`` run lieflow's series-only kernels first
+    (:func:`lieflow.jax_runtime.speculate`): RKMK methods, each of whose stage values is
+    ``dexpinv`` of its stage's own increment, so that an angle beyond the series makes a
+    NaN in it (and not only in the stage point, which a generator may drop: a
+    ``jnp.where`` on the state). Crouch-Grossman, commutator-free and
+    ``rkmk4_opt`` use their generator values as they come, and run the full kernels."""
+    return isinstance(method, RKMK)
+
+
 def fixed_steps(problem, y0, unroll):
     """The fixed steps of ``problem`` from the JAX point ``y0``, as one compiled scan:
     the :class:`Steps` and whether each state is finite (a NumPy ``(K,)``)."""
     method = problem.method
     t = rt.device_array(step_times(problem.t0, problem.t1, problem.h))
-    run = rt.cached(compiled_march, problem.generator, method, problem.action,
-                    problem.coordinates, problem.kind, unroll, True, problem.needs_dense)
-    out = run(y0, t, problem.args)
+    # the series-only kernels first: the same numbers when every angle is small
+    out = rt.speculate(compiled_march, (problem.generator, method, problem.action,
+                                        problem.coordinates, problem.kind, unroll, True,
+                                        problem.needs_dense),
+                       lambda run: run(y0, t, problem.args), lambda out: bool(out.finite.all()),
+                       speculates(method))
     nfev = method.fevals * (len(t) - 1) + int(method.fsal)
     return Steps(t, out.states, out.data, nfev, 0, None), np.asarray(out.finite)
 

@@ -18,8 +18,9 @@ import numpy as np
 
 from . import chunking
 from . import jax_runtime as rt
-from .compiled import march
+from .compiled import march, speculates
 from .grid import time_grid
+from .groups import coefficients
 from .methods import GeneratorError, System
 from .outcomes import Outcome
 from .problem import bind
@@ -496,9 +497,12 @@ def _ensemble_jax(generator, y0s, t, method, action, coords, kind, args, args_ax
     collect = save == "all"
     devices = list(jax.local_devices() if devices is None else devices)
     y0_run, batched, shared = _layout(jax, y0, batched, shared, devices, collect, block)
-    run = rt.cached(_compiled_ensemble, generator, method, action, coords, kind, args_key,
-                    int(unroll), collect)
-    out = run(y0_run, t_j, batched, shared)
+    # the series-only kernels first (lieflow.jax_runtime.speculate): the same numbers
+    out = rt.speculate(_compiled_ensemble,
+                       (generator, method, action, coords, kind, args_key, int(unroll), collect),
+                       lambda run: run(y0_run, t_j, batched, shared),
+                       lambda out: bool(out[1].all() if collect else jnp.isfinite(out).all()),
+                       speculates(method))
     nfev = method.fevals * (len(t) - 1) + int(method.fsal)
     y0 = y0[:n]
     if collect:
@@ -600,11 +604,13 @@ def _pad(arrays, n_pad):
             for a in arrays]
 
 
-def _compiled_ensemble(generator, method, action, coords, kind, args_key, unroll, collect):
+def _compiled_ensemble(generator, method, action, coords, kind, args_key, unroll, collect,
+                       series=False):
     """A jitted ``(y0s, t, batched, shared) -> states``: :func:`lieflow.compiled.march`
     vmapped over the trajectories; with ``collect`` the initial states and those of every
     step, time first, with whether each is finite (``(steps + 1, N)``), else the final states of blocks of trajectories (leading axis) mapped one after the
-    other (``lax.map``), each block kept in cache.
+    other (``lax.map``), each block kept in cache; ``series``: traced under
+    :func:`lieflow.groups.coefficients.series_only` (:func:`lieflow.jax_runtime.speculate`).
 
     Inside the loop the batch is the last axis (a structure of arrays: ``(3, 3, N)`` for N
     rotations), so each component the kernels compute on (``R[..., 0, 1]``, ``u[..., 2]``)
@@ -619,9 +625,10 @@ def _compiled_ensemble(generator, method, action, coords, kind, args_key, unroll
     jnp = jax.numpy
 
     def one(y0, batched, t, shared):
-        system = rt.JaxSystem(generator, action, coords, kind=kind,
-                              args=_merge(jax, args_key, batched, shared))
-        out = march(system, method, y0, t, unroll, collect)
+        with coefficients.series_only(series):
+            system = rt.JaxSystem(generator, action, coords, kind=kind,
+                                  args=_merge(jax, args_key, batched, shared))
+            out = march(system, method, y0, t, unroll, collect)
         return (out.states, out.finite) if collect else out.final
 
     marched = jax.vmap(one, in_axes=(-1, -1, None, None), out_axes=-1)

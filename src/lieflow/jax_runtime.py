@@ -53,6 +53,7 @@ import warnings
 import numpy as np
 
 from .actions import Action
+from .groups import coefficients
 from .methods import System
 
 _modules = []
@@ -326,16 +327,62 @@ def cached(build, *key):
     ``lf.LeftAction(lf.SO3)`` written anew at each call finds the compiled function; an
     unhashable key (e.g. a ``functools.partial`` of an array) is built afresh each call.
     """
-    parts = tuple((type(k), k.group) if isinstance(k, Action) else k for k in key)
+    name = _cache_key(build, key)
     try:
-        hit = _CACHE.get((build.__name__,) + parts)
+        hit = _CACHE.get(name)
     except TypeError:  # unhashable
         return build(*key)
     if hit is None:
         if len(_CACHE) >= _CACHE_SIZE:
             _CACHE.pop(next(iter(_CACHE)))
-        hit = _CACHE[(build.__name__,) + parts] = build(*key)
+        hit = _CACHE[name] = build(*key)
     return hit
+
+
+def _cache_key(build, key):
+    """What :func:`cached` keys ``build(*key)`` by: actions by their type and group."""
+    return (build.__name__,) + tuple((type(k), k.group) if isinstance(k, Action) else k
+                                     for k in key)
+
+
+_FULL_ONLY: set = set()  # keys of compiled functions whose series-only run needed the full one
+
+
+def speculate(build, key, call, ok, series=True):
+    """``call(f)`` with ``f = cached(build, *key, True)``, the compiled function traced
+    under :func:`lieflow.groups.coefficients.series_only`; when ``ok`` of its result is
+    false, ``call`` of the full one, ``cached(build, *key, False)``, whose result is
+    returned (and which that ``key`` uses from then on). ``series=False``: the full one
+    alone.
+
+    ``build(*key, series)`` must trace its steps within ``series_only(series)``, and
+    ``ok(result)`` say (on the host) whether every state of the result is finite. For
+    fixed steps of methods whose stage values each pass through ``dexpinv`` of their own
+    stage's increment (:func:`lieflow.compiled.speculates`): every angle of lieflow's
+    kernels below :data:`~lieflow.groups.coefficients.SERIES_BOUND2` gives the full
+    kernels' numbers (to round-off: see ``series_only``; the generator runs the full
+    kernels), and an angle at or above it makes a NaN in that stage's value, whatever the
+    generator makes of the NaN stage point (every coefficient of the angle is NaN, those
+    of ``dexpinv`` too), and so in the new state: a finite result is the full result. A run that fails anyway (a generator that returns NaN) costs a
+    second one, once per key. Adaptive steps would reject a NaN step and shrink it
+    instead: they always run the full kernels.
+    """
+    if not series:
+        return call(cached(build, *key, False))
+    name = _cache_key(build, key)
+    try:
+        known_full = name in _FULL_ONLY
+    except TypeError:  # unhashable: built afresh each call by cached, never remembered
+        known_full, name = False, None
+    if not known_full:
+        out = call(cached(build, *key, True))
+        if ok(out):
+            return out
+        if name is not None:
+            if len(_FULL_ONLY) >= _CACHE_SIZE:
+                _FULL_ONLY.clear()
+            _FULL_ONLY.add(name)
+    return call(cached(build, *key, False))
 
 
 def _not_traceable_errors():
@@ -365,7 +412,10 @@ class JaxSystem(System):
         jnp = load().numpy
         self.nfev += 1
         try:
-            xi = jnp.asarray(self.evaluate(t, y))
+            # the user's own uses of lieflow's groups get the full kernels: they are not
+            # lieflow's step, whose NaN rule (speculate) they need not follow
+            with coefficients.series_only(False):
+                xi = jnp.asarray(self.evaluate(t, y))
         except _not_traceable_errors() as err:
             raise TypeError(
                 "the generator is not traceable by JAX, which the compiled path (backend='jax', "
@@ -375,7 +425,8 @@ class JaxSystem(System):
                 f"{type(err).__name__}: {str(err).splitlines()[0]}") from err
         if xi.shape != self.xi_shape:
             if xi.size == math.prod(self.xi_shape) and xi.ndim <= 1:
-                return xi.reshape(self.xi_shape)
-            raise ValueError(f"generator returned shape {xi.shape}; {self.group.name} needs "
-                             f"algebra vectors of shape {self.xi_shape}")
+                xi = xi.reshape(self.xi_shape)
+            else:
+                raise ValueError(f"generator returned shape {xi.shape}; {self.group.name} "
+                                 f"needs algebra vectors of shape {self.xi_shape}")
         return xi

@@ -56,7 +56,9 @@ import numpy as np
 from . import jax_runtime as rt
 from ._backend import matmul, namespace
 from .actions import LeftAction, RightAction
+from .compiled import speculates
 from .grid import time_grid
+from .groups import coefficients
 from .methods import GeneratorError, System
 from .outcomes import Outcome
 from .problem import define
@@ -327,12 +329,17 @@ def _linearize_numpy(problem, spec, t, P0, S, vectorized, e):
 def _linearize_jax(problem, spec, t, P0, S):
     jnp = rt.load().numpy
     d, m = problem.action.group.dim, spec.m
-    run = rt.cached(_compiled_linearization, spec.generator, problem.method, problem.action,
-                    problem.coordinates, problem.kind, spec.perturbation, m, spec.args is None,
-                    spec.save, P0 is not None, S is not None)
-    y, Phi, P, F, G = run(rt.float_array(problem.y0), rt.device_array(np.asarray(t)), spec.args,
-                          rt.float_array(P0 if P0 is not None else np.zeros((d, d))),
-                          rt.float_array(S if S is not None else np.zeros((m, m))))
+    inputs = (rt.float_array(problem.y0), rt.device_array(np.asarray(t)), spec.args,
+              rt.float_array(P0 if P0 is not None else np.zeros((d, d))),
+              rt.float_array(S if S is not None else np.zeros((m, m))))
+    # the series-only kernels first (lieflow.jax_runtime.speculate): the same numbers
+    y, Phi, P, F, G = rt.speculate(
+        _compiled_linearization,
+        (spec.generator, problem.method, problem.action, problem.coordinates, problem.kind,
+         spec.perturbation, m, spec.args is None, spec.save, P0 is not None, S is not None),
+        lambda run: run(*inputs),
+        lambda out: bool(jnp.isfinite(out[0]).all() & jnp.isfinite(out[1]).all()),
+        speculates(problem.method))
     nfev = (len(t) - 1) * problem.method.fevals * (1 + d + m)
     P = None if P0 is None else P
     if spec.save == "final":
@@ -359,9 +366,10 @@ def _linearize_jax(problem, spec, t, P0, S):
 
 
 def _compiled_linearization(generator, method, action, coords, kind, perturbation, m, no_args,
-                            save, with_P, with_S):
+                            save, with_P, with_S, series=False):
     """A jitted ``(y0, t, args, P0, S) -> (y, Phi, P, F, G)``: one ``lax.scan`` whose step
-    is differentiated in forward mode along all ``dim + m`` directions at once.
+    is differentiated in forward mode along all ``dim + m`` directions at once;
+    ``series``: traced under :func:`lieflow.groups.coefficients.series_only`.
 
     The directions enter as tangents of the step's start point (:func:`_start_tangents`,
     the velocities of :func:`perturb` at ``d = 0``) and of the noise, through one ``jvp``
@@ -383,6 +391,14 @@ def _compiled_linearization(generator, method, action, coords, kind, perturbatio
     kernels and 1.75 times; each primitive's tangents passed through a product with the
     identity in this path, no change; reverse mode (``jacrev`` of the step read in the
     tangent coordinates), 357 kernels and 2.7 times.
+
+    The floor of this route on XLA:CPU (JAX 0.10): the undifferentiated rkmk4 step of the
+    IMU vmapped over 16 copies of the point costs 16.6 us against 1.21 for one point
+    (13.7 times; the same with the batch as the last axis), so XLA gains nothing from the
+    batch here, and the 15 tangent lanes of the ``jvp`` cost 50 us per step (41 times one
+    solve step; 20 s flight, busy 2 cores). A covariance at a few times the solve's cost
+    needs the tangents at a fraction of a primal lane each, which no forward-mode route
+    measured here reaches.
     """
     jax = rt.load()
     jnp, lax = jax.numpy, jax.lax
@@ -397,8 +413,9 @@ def _compiled_linearization(generator, method, action, coords, kind, perturbatio
             y, Phi, P = carry
 
             def step(Y, w):
-                system = spec.system(_Problem(action, coords, kind), w, rt.JaxSystem)
-                return method.step(system, th[0], Y, th[1]).y
+                with coefficients.series_only(series):
+                    system = spec.system(_Problem(action, coords, kind), w, rt.JaxSystem)
+                    return method.step(system, th[0], Y, th[1]).y
 
             starts = _start_tangents(group, y, perturbation, m)
             ys = jnp.broadcast_to(y, starts.shape)

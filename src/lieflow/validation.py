@@ -25,16 +25,20 @@ def check_not_traced(*values):
     leaf of a pytree among them) is a JAX tracer: the solvers run their own compiled loops
     and return results on the host, so ``jax.jit``, ``jax.grad`` and ``jax.vmap`` cannot
     trace them (JAX's own error would speak of compiler options)."""
-    jax = sys.modules.get("jax")
-    if jax is None:  # no JAX imported: nothing can be a tracer
-        return
-    for leaf in jax.tree_util.tree_leaves(values):
-        if isinstance(leaf, jax.core.Tracer):
-            raise TypeError(
+    if traced(*values):
+        raise TypeError(
                 "lf.solve, lf.solve_second_order and lf.solve_ensemble run their own compiled "
                 "loops and cannot be called inside jax.jit, jax.grad or jax.vmap: for a "
                 "traceable, differentiable solve use lf.integrate(generator, y0, t0, t1, "
                 "n_steps, method=..., action=..., args=...), which returns the final state")
+
+
+def traced(*values) -> bool:
+    """Whether any of ``values`` (or a leaf of a pytree among them) is a JAX tracer."""
+    jax = sys.modules.get("jax")
+    if jax is None:  # no JAX imported: nothing can be a tracer
+        return False
+    return any(isinstance(leaf, jax.core.Tracer) for leaf in jax.tree_util.tree_leaves(values))
 
 
 def resolve_backend(backend, *arrays) -> str:

@@ -40,7 +40,9 @@ JAX); that costs ``half_cot`` and ``se3_d`` about two ulp against their ``tan`` 
 
 from __future__ import annotations
 
+import contextlib
 import math
+import threading
 
 from fractions import Fraction
 from math import comb, factorial
@@ -54,6 +56,40 @@ _SCALARS = (float, np.float64)
 #: the closed forms are written on ``sin(t)`` and ``sin(t/2)`` only, so that exp, dexp and
 #: dexpinv of one angle need two transcendental functions between them.
 CLOSED_FLOOR = 0.1
+#: ``CLOSED_FLOOR**2``: below it every coefficient is its Taylor series (no switch is lower).
+SERIES_BOUND2 = CLOSED_FLOOR * CLOSED_FLOOR
+
+_MODE = threading.local()  # .series: True while a speculative compiled step is traced
+
+
+@contextlib.contextmanager
+def series_only(on=True):
+    """Within: every coefficient of a JAX array is its Taylor series alone for
+    ``theta2 < SERIES_BOUND2`` and NaN at or above (this thread, while JAX traces).
+
+    Below :data:`SERIES_BOUND2` every coefficient takes its series anyway, so a traced
+    function gives the same numbers without the closed forms, their two sines, square
+    root and four divisions per angle, which a compiled loop otherwise computes for every
+    angle beside the series and discards (a ``where`` evaluates both branches). The same
+    to round-off, not always bit for bit: XLA may fuse the kernels around a coefficient
+    otherwise once its closed form is gone (SO(3) and Example 23: bit for bit; SE(3),
+    SE_2(3), S3 x| s3: within 2 ulp over 20 steps). At or above the bound every
+    coefficient of the angle is NaN, which reaches the result (see
+    :func:`lieflow.jax_runtime.speculate`, which then runs the full kernels).
+    Measured on Example 23 (rkmk4, one CPU device): an ensemble's trajectory-step 530 ->
+    406 ns, lieflow's own part of it (with a field of negligible cost) 178 -> 54 ns.
+    """
+    before = getattr(_MODE, "series", False)
+    _MODE.series = on
+    try:
+        yield
+    finally:
+        _MODE.series = before
+
+
+def speculating() -> bool:
+    """Whether :func:`series_only` is on in this thread."""
+    return getattr(_MODE, "series", False)
 
 
 def square(x):
@@ -171,6 +207,8 @@ class Coefficient:
             # math module, cost a tenth of the array path's per-call overhead
             return np.float64(self._scalar(float(theta2)))
         xp = namespace(theta2)
+        if speculating() and is_jax_array(theta2):
+            return self.series_alone(theta2, xp)
         small = theta2 < self.switch2
         # the closed form only ever sees theta >= CLOSED_FLOOR, so it makes no 0/0 (nor a
         # NaN gradient: maximum passes no gradient to the side it drops). One floor for
@@ -178,6 +216,11 @@ class Coefficient:
         # sin(theta/2), which a compiler (XLA) computes once
         theta = xp.sqrt(xp.maximum(theta2, CLOSED_FLOOR * CLOSED_FLOOR))
         return xp.where(small, self.taylor(theta2), self.closed(xp, theta))
+
+    def series_alone(self, theta2, xp):
+        """The series where it is this coefficient's value on every path (``theta2 <
+        SERIES_BOUND2``), NaN elsewhere (:func:`series_only`)."""
+        return xp.where(theta2 < SERIES_BOUND2, self.taylor(theta2), xp.nan)
 
     def _scalar(self, t2):
         """The value for one float ``t2``, through the math module: the array path's
@@ -284,7 +327,7 @@ SLOPES = {sinc: ((0.5, t_minus_sin), (-0.5, one_minus_cos)), one_minus_cos: ((-0
           t_minus_sin: ((0.5, se3_d),), half_cot: ((1.0, half_cot_prime),),
           se3_c: ((1.0, se3_c_prime),), se3_d: ((1.0, se3_d_prime),)}
 
-_KERNELS = {}  # which -> the custom_jvp function of together(., which), built on first use
+_KERNELS = {}  # (which, series only) -> the custom_jvp function of together, built on first use
 
 
 def together(theta2, which):
@@ -303,14 +346,17 @@ def together(theta2, which):
     """
     if type(theta2) is float or not is_jax_array(theta2):
         return [c(theta2) for c in which]
-    if which not in _KERNELS:
-        _KERNELS[which] = _kernel(which)
-    values = _KERNELS[which](theta2)
+    key = (which, speculating())
+    if key not in _KERNELS:
+        _KERNELS[key] = _kernel(*key)
+    values = _KERNELS[key](theta2)
     return [values[..., i] for i in range(len(which))]
 
 
-def _kernel(which):
-    """The custom_jvp ``theta2 -> (..., len(which))`` of :func:`together`."""
+def _kernel(which, series):
+    """The custom_jvp ``theta2 -> (..., len(which))`` of :func:`together`; ``series``: of
+    :func:`series_only` (the barrier kept: without it XLA compiled the series otherwise
+    than on the full path, and SO(3)'s numbers differed in the last bit)."""
     import jax  # only reached with JAX arrays
 
     jnp, barrier = jax.numpy, jax.lax.optimization_barrier
@@ -318,15 +364,18 @@ def _kernel(which):
     # of at most eight computed operands
     extra = tuple(dict.fromkeys(c for w in which for _, c in SLOPES[w] if c not in which))
 
+    def evaluate(coefficients, theta2):
+        return jnp.stack([c.series_alone(theta2, jnp) if series else c(theta2)
+                          for c in coefficients], axis=-1)
+
     @jax.custom_jvp
     def kernel(theta2):
-        return barrier(jnp.stack([c(theta2) for c in which], axis=-1))
+        return barrier(evaluate(which, theta2))
 
     @kernel.defjvp
     def kernel_jvp(primals, tangents):
         (theta2,), (dtheta2,) = primals, tangents
-        values, more = barrier((jnp.stack([c(theta2) for c in which], axis=-1),
-                                jnp.stack([c(theta2) for c in extra], axis=-1)))
+        values, more = barrier((evaluate(which, theta2), evaluate(extra, theta2)))
         known = {c: values[..., i] for i, c in enumerate(which)}
         known.update({c: more[..., i] for i, c in enumerate(extra)})
         slopes = jnp.stack([sum(w * known[c] for w, c in SLOPES[v]) for v in which], axis=-1)
