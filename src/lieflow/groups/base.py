@@ -274,7 +274,8 @@ class LieGroup:
         right = self._dexpinv_right
         if side == "right":
             return right
-        return lambda u, v: right(_oriented(u, side), v)
+        # _oriented(u, "left") without its tests of the side, which run at every stage
+        return lambda u, v: right(-asarray(u), v)
 
     def _dexp_right(self, u, v):
         return self._series(u, v, dexp_coefficients(MAX_SERIES_TERMS), None)

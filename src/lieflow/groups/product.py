@@ -57,22 +57,57 @@ class DirectProduct(LieGroup):
             self._vector_parts = all(len(s) == 1 for s in self._point_shapes)
             hats = [np.shape(G.hat(np.zeros(G.dim))) for G in factors]
             self._hat_shapes, self._hat_offsets = hats, _offsets(math.prod(h) for h in hats)
+        o = self._n_offsets
+        if self.matrix_points:
+            blocks = [(slice(a, b), slice(a, b)) for a, b in zip(o, o[1:])]
+        elif self._vector_parts:
+            blocks = [slice(a, b) for a, b in zip(o, o[1:])]
+        else:  # a factor's points need a reshape: no one-point path (_one_point is never true)
+            blocks = None
+        #: the axes of one element, when its factors' elements are plain slices of it (a
+        #: block of the diagonal, a stretch of the vector); None otherwise
+        self._point_ndim = None if blocks is None else len(self.point_shape)
+        #: ``(factor, its slice of an algebra vector, its slice of one element)``
+        self._parts = tuple(zip(self.factors, self._dim_slices, blocks or [None] * len(factors)))
 
     @property
     def point_shape(self) -> tuple:
         return (self.n, self.n) if self.matrix_points else (self._n_offsets[-1],)
 
+    # --- one point ----------------------------------------------------------------
+    # Every unbatched step calls the kernels below on one element and one algebra vector
+    # (NumPy arrays of the element's and of one axis). Then each factor's part is a plain
+    # slice of them and the result the concatenation (or the block diagonal) of the
+    # factors' results: the general path's values in the general path's order, without its
+    # list of splits, its broadcasting and its type tests per part. Measured on the
+    # spacecraft's S3 x R^3 (timeit, one call): right_exp 12.0 -> 6.4 us, the left
+    # dexpinv 10.6 -> 6.6 us; tests/test_overhead_paths.py checks them against the
+    # general path bit for bit.
+
+    def _one_point(self, g, v):
+        """True when ``g`` is one element and ``v`` one algebra vector, both NumPy arrays,
+        and the factors' parts of ``g`` are slices (:attr:`_point_ndim`)."""
+        return (type(g) is np.ndarray and type(v) is np.ndarray and v.ndim == 1
+                and g.ndim == self._point_ndim)
+
+    def _join_one(self, blocks):
+        """:meth:`join` of the factors' elements of one point (each unbatched)."""
+        return self._diagonal(blocks) if self.matrix_points else np.concatenate(blocks)
+
     # --- between the product and its factors -------------------------------------
     def split_vector(self, v):
         """``(..., dim)`` -> list of the factors' algebra vectors ``(..., dim_i)``."""
-        v = asarray(v)
-        if v.ndim == 1:  # one vector (every unbatched step): plain slices
+        if type(v) is np.ndarray and v.ndim == 1:  # one vector (every unbatched step): slices
             return [v[s] for s in self._dim_slices]
+        v = asarray(v)
         return [v[..., s] for s in self._dim_slices]
 
     def join_vector(self, parts):
         """Inverse of :meth:`split_vector`: concatenate ``(..., dim_i)`` vectors."""
-        if all([type(p) is np.ndarray and p.ndim == 1 for p in parts]):
+        for p in parts:
+            if type(p) is not np.ndarray or p.ndim != 1:
+                break
+        else:
             return np.concatenate(parts)  # one vector (every unbatched step): no broadcasting
         xp = namespace(*parts)
         parts = [asarray(p, xp) for p in parts]
@@ -82,11 +117,11 @@ class DirectProduct(LieGroup):
     def split(self, g):
         """Element(s) -> list of the factors' elements (the diagonal blocks
         ``(..., n_i, n_i)``, or each factor's slice reshaped to its ``point_shape``)."""
+        if type(g) is np.ndarray and g.ndim == self._point_ndim:  # one element: slices
+            return [g[p[2]] for p in self._parts]
         g = asarray(g)
         o = self._n_offsets
         if not self.matrix_points:
-            if self._vector_parts and g.ndim == 1:  # one element (every unbatched step)
-                return [g[o[i]:o[i + 1]] for i in range(len(self.factors))]
             return unflatten(g, o, self._point_shapes)
         return [g[..., o[i]:o[i + 1], o[i]:o[i + 1]] for i in range(len(self.factors))]
 
@@ -142,22 +177,30 @@ class DirectProduct(LieGroup):
     def left_velocity(self, xi, g):
         if self.matrix_points:
             return super().left_velocity(xi, g)
+        if self._one_point(g, xi):
+            return np.concatenate([G.left_velocity(xi[s], g[b]) for G, s, b in self._parts])
         return self.join([G.left_velocity(p, x) for G, p, x in zip(
             self.factors, self.split_vector(xi), self.split(g))])
 
     def right_velocity(self, g, xi):
         if self.matrix_points:
             return super().right_velocity(g, xi)
+        if self._one_point(g, xi):
+            return np.concatenate([G.right_velocity(g[b], xi[s]) for G, s, b in self._parts])
         return self.join([G.right_velocity(x, p) for G, x, p in zip(
             self.factors, self.split(g), self.split_vector(xi))])
 
     def left_exp(self, u, g):
         """``exp(u) g`` factor by factor, through each factor's fused kernel."""
+        if self._one_point(g, u):
+            return self._join_one([G.left_exp(u[s], g[b]) for G, s, b in self._parts])
         return self.join([G.left_exp(p, x) for G, p, x in zip(
             self.factors, self.split_vector(u), self.split(g))])
 
     def right_exp(self, g, u):
         """``g exp(u)`` factor by factor, through each factor's fused kernel."""
+        if self._one_point(g, u):
+            return self._join_one([G.right_exp(g[b], u[s]) for G, s, b in self._parts])
         return self.join([G.right_exp(x, p) for G, x, p in zip(
             self.factors, self.split(g), self.split_vector(u))])
 
@@ -202,17 +245,30 @@ class DirectProduct(LieGroup):
         return self._diagonal([G.ad(p) for G, p in zip(self.factors, self.split_vector(u))])
 
     def bracket(self, a, b):
+        if _one_vector(a, b):
+            return np.concatenate([G.bracket(a[s], b[s]) for G, s, _ in self._parts])
         return self.join_vector([G.bracket(x, y) for G, x, y in zip(
             self.factors, self.split_vector(a), self.split_vector(b))])
 
     # --- derivative of exp --------------------------------------------------------
     def _dexp_right(self, u, v):
+        if _one_vector(u, v):
+            return np.concatenate([G._dexp_right(u[s], v[s]) for G, s, _ in self._parts])
         return self.join_vector([G._dexp_right(x, y) for G, x, y in zip(
             self.factors, self.split_vector(u), self.split_vector(v))])
 
     def _dexpinv_right(self, u, v):
+        if _one_vector(u, v):
+            return np.concatenate([G._dexpinv_right(u[s], v[s]) for G, s, _ in self._parts])
         return self.join_vector([G._dexpinv_right(x, y) for G, x, y in zip(
             self.factors, self.split_vector(u), self.split_vector(v))])
+
+
+def _one_vector(a, b) -> bool:
+    """True when ``a`` and ``b`` are each one algebra vector, a NumPy array of one axis:
+    the factors' parts are slices and the result their concatenation (the one-point
+    path of :class:`DirectProduct`)."""
+    return type(a) is np.ndarray and type(b) is np.ndarray and a.ndim == 1 and b.ndim == 1
 
 
 def _offsets(sizes) -> list:
