@@ -80,9 +80,10 @@ class DirectProduct(LieGroup):
     # slice of them and the result the concatenation (or the block diagonal) of the
     # factors' results: the general path's values in the general path's order, without its
     # list of splits, its broadcasting and its type tests per part. Measured on the
-    # spacecraft's S3 x R^3 (timeit, one call): right_exp 12.0 -> 6.4 us, the left
-    # dexpinv 10.6 -> 6.6 us; tests/test_overhead_paths.py checks them against the
-    # general path bit for bit.
+    # spacecraft's S3 x R^3 (timeit, one call through the System of a right action): a
+    # move (right_exp) 12.0 -> 7.8 us, the left dexpinv 10.6 -> 8.1 us, of which the
+    # factors' kernels are 4.3 and 4.9; tests/test_overhead_paths.py checks them against
+    # the general path bit for bit.
 
     def _one_point(self, g, v):
         """True when ``g`` is one element and ``v`` one algebra vector, both NumPy arrays,
