@@ -274,7 +274,8 @@ class LieGroup:
         right = self._dexpinv_right
         if side == "right":
             return right
-        # _oriented(u, "left") without its tests of the side, which run at every stage
+        # _oriented(u, "left") without its tests of the side, which ran at every stage
+        # (S3, timeit, best of 15 interleaved: 4.15 -> 3.97 us a call)
         return lambda u, v: right(-asarray(u), v)
 
     def _dexp_right(self, u, v):
