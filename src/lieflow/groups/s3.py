@@ -172,6 +172,27 @@ class _S3(RotationAlgebra):
         q = asarray(q)
         return q / namespace(q).linalg.norm(q, axis=-1, keepdims=True)
 
+    # --- on components ----------------------------------------------------------
+    # The group operations on lists of components (lieflow._backend.components), for the
+    # tangent bundle S^3 x| su(2) (lieflow.groups.semidirect), which computes Table I's
+    # products on the components of its points, in one kernel.
+
+    def compose_components(self, p, q):
+        """:meth:`compose` on components: the Hamilton product."""
+        return hamilton_components(p, q)
+
+    def inverse_components(self, q):
+        """:meth:`inverse` on components: the conjugate ``(-q_v, w)``."""
+        return [-q[0], -q[1], -q[2], q[3]]
+
+    def Ad_components(self, q, w):
+        """:meth:`Ad` on components: the rotation ``R(q) w``."""
+        return rotate_components(q, w)
+
+    def exp_components(self, w):
+        """:meth:`exp` on components."""
+        return exp_components(w)
+
     # --- adjoint ----------------------------------------------------------------
     def Ad(self, q, w):
         return self.act_on_vector(q, w)

@@ -9,7 +9,8 @@ from .._backend import asarray, assemble, components, kernel_namespace, namespac
 from . import coefficients as coef
 from .se2 import _RigidMotions
 from .so3 import (SO3, cross, cross_components, dexp_derivative_components, dot_components,
-                  exp_components, hat_components, rodrigues_components)
+                  exp_components, hat_components, rodrigues_components,
+                  vee_entries)
 
 # hat(w) = w[..., _HAT_INDEX] * _HAT_SIGN for a 3-vector w
 _HAT_INDEX = np.array([[0, 2, 1], [2, 0, 0], [1, 0, 0]])
@@ -72,6 +73,11 @@ class _SE3(_RigidMotions):
         return assemble(_pose_components(hat_components(x[3:]), x[:3])[:12] + [0.0] * 4, xp, (4, 4))
 
     def vee(self, X):
+        if type(X) is np.ndarray and X.shape == (4, 4):
+            # one matrix (the tangent bundle reads every velocity back through a vee): on
+            # floats, SO(3)'s vee of the rotation block, 1.8 us instead of 6.6 us
+            e = X.ravel().tolist()
+            return np.array(e[3:12:4] + vee_entries(e, 4))
         xp = namespace(X)
         X = asarray(X, xp)
         return xp.concatenate([X[..., :3, 3], SO3.vee(X[..., :3, :3])], axis=-1)
@@ -117,21 +123,23 @@ class _SE3(_RigidMotions):
         return assemble([wr[0] + rw[0], wr[1] + rw[1], wr[2] + rw[2]]
                         + cross_components(omega1, omega2), xp)
 
-    def _dexp_right(self, x, y):
-        xp = kernel_namespace(x, y)
-        x, y = components(x, xp), components(y, xp)
+    # Each kernel is written once on components (lists) as a ``*_components`` method,
+    # which the array kernels wrap and the tangent bundle SE(3) x| se(3) calls on the
+    # components it holds (as for SO(3): lieflow.groups.so3.RotationAlgebra).
+
+    def dexp_right_components(self, x, y):
+        """``dexp_{x,right}(y)`` on components (the kernel of :meth:`_dexp_right`)."""
         rho, omega, y_rho, y_omega = x[:3], x[3:], y[:3], y[3:]
         t2 = dot_components(omega, omega)
         a, b, c, d = (coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
                       coef.se3_d(t2))
         top = rodrigues_components(omega, y_rho, a, b)
         q = q_components(rho, omega, y_omega, a, b, c, d)
-        return assemble([top[0] + q[0], top[1] + q[1], top[2] + q[2]]
-                        + rodrigues_components(omega, y_omega, a, b), xp)
+        return ([top[0] + q[0], top[1] + q[1], top[2] + q[2]]
+                + rodrigues_components(omega, y_omega, a, b))
 
-    def _dexpinv_right(self, x, y):
-        xp = kernel_namespace(x, y)
-        x, y = components(x, xp), components(y, xp)
+    def dexpinv_right_components(self, x, y):
+        """``dexpinv_{x,right}(y)`` on components (the kernel of :meth:`_dexpinv_right`)."""
         rho, omega, y_rho, y_omega = x[:3], x[3:], y[:3], y[3:]
         t2 = dot_components(omega, omega)
         g, a, b, c, d = (coef.half_cot(t2), coef.one_minus_cos(t2), coef.t_minus_sin(t2),
@@ -140,7 +148,15 @@ class _SE3(_RigidMotions):
         q = q_components(rho, omega, bottom, a, b, c, d)
         top = rodrigues_components(omega, [y_rho[0] - q[0], y_rho[1] - q[1], y_rho[2] - q[2]],
                                    -0.5, g)
-        return assemble(top + bottom, xp)
+        return top + bottom
+
+    def _dexp_right(self, x, y):
+        xp = kernel_namespace(x, y)
+        return assemble(self.dexp_right_components(components(x, xp), components(y, xp)), xp)
+
+    def _dexpinv_right(self, x, y):
+        xp = kernel_namespace(x, y)
+        return assemble(self.dexpinv_right_components(components(x, xp), components(y, xp)), xp)
 
     def dexp_right_derivative(self, x, dx, y):
         """``d/ds dexp_{x + s dx, right}(y)`` at ``s = 0``, ``(..., 6)`` each -> ``(..., 6)``.
@@ -154,7 +170,11 @@ class _SE3(_RigidMotions):
         omega . domega``).
         """
         xp = kernel_namespace(x, dx, y)
-        x, dx, y = components(x, xp), components(dx, xp), components(y, xp)
+        return assemble(self.dexp_right_derivative_components(
+            components(x, xp), components(dx, xp), components(y, xp)), xp)
+
+    def dexp_right_derivative_components(self, x, dx, y):
+        """:meth:`dexp_right_derivative` on components."""
         rho, omega, drho, domega, y_rho, y_omega = x[:3], x[3:], dx[:3], dx[3:], y[:3], y[3:]
         t2 = dot_components(omega, omega)
         a, b, c, d = (coef.one_minus_cos(t2), coef.t_minus_sin(t2), coef.se3_c(t2),
@@ -176,7 +196,7 @@ class _SE3(_RigidMotions):
                       + 2.0 * k * (d_prime * wwy[i] - c_prime * wy[i]))
                + b * (dry[i] + rdy[i]) + k_prime * (d * wwy[i] - c * wy[i])
                + k * (d * (dwy[i] + wdy[i]) - c * dy[i]) for i in range(3)]
-        return assemble(top + bottom, xp)
+        return top + bottom
 
 
 #: Rigid motions SE(3) (module-level singleton).

@@ -31,9 +31,19 @@ import math
 
 import numpy as np
 
-from .._backend import asarray, namespace
+from .._backend import asarray, assemble, components, kernel_namespace, namespace
 from .base import LieGroup
 from .product import block_matrix, flatten, unflatten
+
+
+#: The kernels on components (lists) a base group offers for the bundle's dexp and dexpinv
+#: to be computed on components (:class:`SemidirectProduct`); ``dexpinv_right_derivative_
+#: components`` is optional.
+_ALGEBRA_COMPONENTS = ("dexp_right_components", "dexpinv_right_components",
+                       "dexp_right_derivative_components")
+#: ... and for its products, when its points are vectors.
+_POINT_COMPONENTS = ("compose_components", "inverse_components", "Ad_components",
+                     "exp_components")
 
 
 class SemidirectProduct(LieGroup):
@@ -59,12 +69,16 @@ class SemidirectProduct(LieGroup):
     derivative of its dexpinv (``G.dexpinv_right_derivative``: SO(3) and S^3), the
     lower-left block of ``dexpinv`` is that derivative, ``-A^-1 C A^-1 = d/ds
     dexpinv_{v+su,right}`` (the same argument with ``f(z) = z/(e^z - 1)``), which needs
-    two coefficients where the block inverse needs five. Otherwise ``dexp`` is the base
-    class's series in the closed-form bracket, which is entire but whose terms cancel,
-    so its error grows like ``eps e^|ad_v|``: round-off for the angles below 2 pi that
-    ``log`` and steps produce, 4e-14 at ``|ad_v| = 10``, 1e-9 at 20; and ``C`` in
-    ``dexpinv`` comes from that series, with ``A^-1`` from ``G.dexpinv`` (its closed
-    form where it has one).
+    two coefficients where the block inverse needs five. The bundle calls these and
+    ``G``'s ``dexp`` and ``dexpinv`` in their forms on components (the ``*_components``
+    methods named in :data:`_ALGEBRA_COMPONENTS`; for points stored as vectors also
+    ``G``'s group operations, :data:`_POINT_COMPONENTS`), so that each of its kernels
+    converts its arguments and its result once ("on components" below). Otherwise
+    ``dexp`` is the base class's series in the closed-form bracket, which is entire but
+    whose terms cancel, so its error grows like ``eps e^|ad_v|``: round-off for the
+    angles below 2 pi that ``log`` and steps produce, 4e-14 at ``|ad_v| = 10``, 1e-9 at
+    20; and ``C`` in ``dexpinv`` comes from that series, with ``A^-1`` from
+    ``G.dexpinv`` (its closed form where it has one).
 
     Parameters
     ----------
@@ -91,6 +105,13 @@ class SemidirectProduct(LieGroup):
         self.exact_dexpinv = G.exact_dexpinv
         self.traceable = G.traceable
         self._size = math.prod(G.point_shape)  # entries of g in a concatenated element
+        # G's kernels on components (lists: lieflow._backend.components), from which the
+        # bundle's dexp and dexpinv, and for points stored as vectors its products, are
+        # one kernel each (see "on components" below)
+        self._algebra_components = all(hasattr(G, name) for name in _ALGEBRA_COMPONENTS)
+        self._point_components = (self._algebra_components and not self.matrix_points
+                                  and len(G.point_shape) == 1
+                                  and all(hasattr(G, name) for name in _POINT_COMPONENTS))
 
     @property
     def point_shape(self) -> tuple:
@@ -107,6 +128,13 @@ class SemidirectProduct(LieGroup):
     def _block(self, g, W):
         """``[[g, g W], [0, g]]`` (left) or ``[[g, W g], [0, g]]`` (right)."""
         corner = g @ W if self.side == "left" else W @ g
+        if type(g) is np.ndarray and g.ndim == 2 and corner.ndim == 2:
+            # one element (the exponential of every move): written into zeros, 4 us for
+            # SE(3)'s bundle instead of 13 us through block_matrix's general layout
+            m = g.shape[0]
+            out = np.zeros((2 * m, 2 * m))
+            out[:m, :m], out[:m, m:], out[m:, m:] = g, corner, g
+            return out
         return block_matrix([[g, corner], [None, g]])
 
     def unpack(self, M):
@@ -203,11 +231,21 @@ class SemidirectProduct(LieGroup):
     def left_exp(self, x, M):
         if self.matrix_points:
             return super().left_exp(x, M)
+        if self._point_components:
+            xp = kernel_namespace(x, M)
+            m, s = components(M, xp), self._size
+            return assemble(self._product_components(*self._exp_components(components(x, xp)),
+                                                     m[:s], m[s:]), xp)
         return self._product(*self._exp_parts(x), *self.unpack(M))
 
     def right_exp(self, M, x):
         if self.matrix_points:
             return super().right_exp(M, x)
+        if self._point_components:
+            xp = kernel_namespace(M, x)
+            m, s = components(M, xp), self._size
+            return assemble(self._product_components(m[:s], m[s:],
+                                                     *self._exp_components(components(x, xp))), xp)
         return self._product(*self.unpack(M), *self._exp_parts(x))
 
     def log(self, M):
@@ -318,33 +356,76 @@ class SemidirectProduct(LieGroup):
     # --- derivative of exp --------------------------------------------------------
     def _dexp_right(self, x, y):
         # [[A, 0], [C, A]] (class docstring), on (v2, u2) in that order
-        derivative = getattr(self.G, "dexp_right_derivative", None)
-        if derivative is None:
+        if not self._algebra_components:
             return super()._dexp_right(x, y)
-        v, u = self.split_vector(x)
-        v2, u2 = self.split_vector(y)
-        G = self.G
-        return self.join_vector(G.dexp(v, v2, "right"),
-                                derivative(v, u, v2) + G.dexp(v, u2, "right"))
-
-    def _corner(self, x, a):
-        """``C a``, the lower-left block of ``dexp_{x,right}`` applied to ``a`` ``(..., dim)``."""
-        derivative = getattr(self.G, "dexp_right_derivative", None)
-        v, u = self.split_vector(x)
-        if derivative is not None:
-            return derivative(v, u, a)
-        # dexp_{(v,u)}(a, 0) = (dexp_v a, C a)
-        return self.split_vector(super()._dexp_right(x, self.join_vector(a, 0.0 * a)))[1]
+        xp = kernel_namespace(x, y)
+        return assemble(self._dexp_parts(components(x, xp), components(y, xp)), xp)
 
     def _dexpinv_right(self, x, y):
         # Table II, row 5, acting on (v2, u2) in that order (ERRATA 9), in block form
+        if self._algebra_components:
+            xp = kernel_namespace(x, y)
+            return assemble(self._dexpinv_parts(components(x, xp), components(y, xp)), xp)
+        # A^-1 from G, C a = dexp_{(v,u)}(a, 0)'s lower half from the series (class docstring)
         v, u = self.split_vector(x)
         v2, u2 = self.split_vector(y)
         G = self.G
-        inverse_derivative = getattr(G, "dexpinv_right_derivative", None)
         a = G.dexpinv(v, v2, "right")
+        corner = self.split_vector(super()._dexp_right(x, self.join_vector(a, 0.0 * a)))[1]
+        return self.join_vector(a, G.dexpinv(v, u2 - corner, "right"))
+
+    # --- on components ------------------------------------------------------------
+    # Where G has its kernels on components (SO(3), S^3: lieflow.groups.so3.
+    # RotationAlgebra and lieflow.groups.s3; SE(3): lieflow.groups.se3), the bundle's
+    # kernels take the components of their arguments once, compose G's kernels on them
+    # and assemble once: the formulas of the class docstring in the floating-point
+    # operations of G's array kernels (one point or a batch: the same numbers as composing
+    # those, bit for bit), without converting to arrays and back between G's kernels and
+    # without splitting and joining vectors. On one point (Python floats, the rkmk4 steps
+    # of benchmarks/second_order.py), measured per call: SE(3) x| se(3)'s dexpinv XX us ->
+    # XX, S^3 x| su(2)'s XX -> XX and its right_exp XX -> XX.
+
+    def _halves(self, x):
+        """The components ``x`` of an algebra vector split into those of ``(v, u)``."""
+        k = self.G.dim
+        return x[:k], x[k:]
+
+    def _dexp_parts(self, x, y):
+        """``dexp_{x,right}(y)`` on components: ``(A v2, C v2 + A u2)``."""
+        G = self.G
+        (v, u), (v2, u2) = self._halves(x), self._halves(y)
+        corner = G.dexp_right_derivative_components(v, u, v2)
+        return G.dexp_right_components(v, v2) + _add(corner, G.dexp_right_components(v, u2))
+
+    def _dexpinv_parts(self, x, y):
+        """``dexpinv_{x,right}(y)`` on components: ``(a, A^-1 (u2 - C a))``,
+        ``a = A^-1 v2``; or, where ``G`` has the derivative of its dexpinv,
+        ``(a, D(A^-1)[u] v2 + A^-1 u2)`` (class docstring)."""
+        G = self.G
+        (v, u), (v2, u2) = self._halves(x), self._halves(y)
+        a = G.dexpinv_right_components(v, v2)
+        inverse_derivative = getattr(G, "dexpinv_right_derivative_components", None)
         if inverse_derivative is not None:
-            # [[A^-1, 0], [D(A^-1)[u], A^-1]]: the same argument as for dexp, with
-            # f(z) = z / (e^z - 1)
-            return self.join_vector(a, inverse_derivative(v, u, v2) + G.dexpinv(v, u2, "right"))
-        return self.join_vector(a, G.dexpinv(v, u2 - self._corner(x, a), "right"))
+            return a + _add(inverse_derivative(v, u, v2), G.dexpinv_right_components(v, u2))
+        corner = G.dexp_right_derivative_components(v, u, a)
+        return a + G.dexpinv_right_components(v, [p - q for p, q in zip(u2, corner)])
+
+    def _exp_components(self, x):
+        """``(exp_G v, dexp_{v,side} u)`` (:meth:`_exp_parts`) on components, for points
+        stored as vectors; ``dexp_{v,left} = dexp_{-v,right}``."""
+        G = self.G
+        v, u = self._halves(x)
+        oriented = v if self.side == "right" else [-c for c in v]
+        return G.exp_components(v), G.dexp_right_components(oriented, u)
+
+    def _product_components(self, g1, w1, g2, w2):
+        """Table I's product (:meth:`_product`) on components."""
+        G = self.G
+        if self.side == "left":
+            return G.compose_components(g1, g2) + _add(G.Ad_components(G.inverse_components(g2), w1), w2)
+        return G.compose_components(g1, g2) + _add(G.Ad_components(g1, w2), w1)
+
+
+def _add(a, b):
+    """``a + b`` on components."""
+    return [p + q for p, q in zip(a, b)]

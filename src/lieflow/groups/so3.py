@@ -153,13 +153,10 @@ def dexpinv_derivative_components(w, dw, y, g, g_prime):
     return [-0.5 * dy[i] + g * mixed[i] + k * wwy[i] for i in range(3)]
 
 
-def base_point_derivative(kernel, w, dw, y, coefficients):
-    """``kernel(w, dw, y, *c)`` on components, assembled, with ``c`` the ``coefficients``
-    evaluated at ``t^2 = w . w``: the shape of both derivative kernels above."""
-    xp = kernel_namespace(w, dw, y)
-    w, dw, y = components(w, xp), components(dw, xp), components(y, xp)
-    t2 = dot_components(w, w)
-    return assemble(kernel(w, dw, y, *(c(t2) for c in coefficients)), xp)
+def vee_entries(e, width=3):
+    """The vee of the skew part of the upper-left 3 x 3 block of one matrix given by its
+    entries ``e`` row by row (Python floats), ``width`` entries a row."""
+    return [0.5 * (e[width * r + c] - e[width * c + r]) for r, c in _VEE_PAIRS]
 
 
 def cross(a, b):
@@ -208,36 +205,62 @@ class RotationAlgebra(LieGroup):
     def bracket(self, a, b):
         return cross(a, b)
 
+    # The kernels below are each written once on components (lists, lieflow._backend.
+    # components) as ``*_components`` methods; the array kernels wrap them, and the tangent
+    # bundle of the group (lieflow.groups.semidirect) calls them on the components it
+    # holds, so that its dexpinv is one kernel with one conversion each way (the bundle's
+    # float path: S^3 x| su(2)'s dexpinv 22.7 -> 11 us).
+
+    def dexp_right_components(self, u, v):
+        """``dexp_{u,right}(v) = J_l(u) v`` on components (the kernel of :meth:`_dexp_right`)."""
+        t2 = dot_components(u, u)
+        return rodrigues_components(u, v, coef.one_minus_cos(t2), coef.t_minus_sin(t2))
+
+    def dexpinv_right_components(self, u, v):
+        """``dexpinv_{u,right}(v) = J_l(u)^{-1} v`` on components (the kernel of
+        :meth:`_dexpinv_right`)."""
+        return rodrigues_components(u, v, -0.5, dexpinv_coefficient(dot_components(u, u)))
+
     def _dexp_right(self, u, v):
         xp = kernel_namespace(u, v)
-        u, v = components(u, xp), components(v, xp)
-        t2 = dot_components(u, u)
-        return assemble(rodrigues_components(u, v, coef.one_minus_cos(t2), coef.t_minus_sin(t2)), xp)
+        return assemble(self.dexp_right_components(components(u, xp), components(v, xp)), xp)
 
     def _dexpinv_right(self, u, v):
         if (type(u) is np.ndarray and type(v) is np.ndarray and u.ndim == v.ndim == 1
                 and u.dtype.char == v.dtype.char == "d"):
-            # one vector each (every unbatched RKMK stage): the float path of the kernel
-            # below, decided in one test, without the dispatch of kernel_namespace,
-            # components and assemble
-            u, v = u.tolist(), v.tolist()
-            return np.array(rodrigues_components(u, v, -0.5, coef.half_cot(dot_components(u, u))))
+            # one vector each (every unbatched RKMK stage): the float path of the kernel,
+            # decided in one test, without the dispatch of kernel_namespace, components
+            # and assemble
+            return np.array(self.dexpinv_right_components(u.tolist(), v.tolist()))
         xp = kernel_namespace(u, v)
-        u, v = components(u, xp), components(v, xp)
-        return assemble(rodrigues_components(u, v, -0.5, dexpinv_coefficient(dot_components(u, u))),
-                        xp)
+        return assemble(self.dexpinv_right_components(components(u, xp), components(v, xp)), xp)
+
+    def dexp_right_derivative_components(self, w, dw, y):
+        """:meth:`dexp_right_derivative` on components (:func:`dexp_derivative_components`
+        with its coefficients at ``t^2 = w . w``)."""
+        t2 = dot_components(w, w)
+        return dexp_derivative_components(w, dw, y, coef.one_minus_cos(t2), coef.t_minus_sin(t2),
+                                          coef.se3_c(t2), coef.se3_d(t2))
+
+    def dexpinv_right_derivative_components(self, w, dw, y):
+        """:meth:`dexpinv_right_derivative` on components
+        (:func:`dexpinv_derivative_components` with its coefficients at ``t^2 = w . w``)."""
+        t2 = dot_components(w, w)
+        return dexpinv_derivative_components(w, dw, y, coef.half_cot(t2), coef.half_cot_prime(t2))
 
     def dexp_right_derivative(self, w, dw, y):
         """``d/ds dexp_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
         the corner of the tangent bundle's dexp (:func:`dexp_derivative_components`)."""
-        return base_point_derivative(dexp_derivative_components, w, dw, y, (
-            coef.one_minus_cos, coef.t_minus_sin, coef.se3_c, coef.se3_d))
+        xp = kernel_namespace(w, dw, y)
+        return assemble(self.dexp_right_derivative_components(
+            components(w, xp), components(dw, xp), components(y, xp)), xp)
 
     def dexpinv_right_derivative(self, w, dw, y):
         """``d/ds dexpinv_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
         the corner of the tangent bundle's dexpinv (:func:`dexpinv_derivative_components`)."""
-        return base_point_derivative(dexpinv_derivative_components, w, dw, y,
-                                     (coef.half_cot, coef.half_cot_prime))
+        xp = kernel_namespace(w, dw, y)
+        return assemble(self.dexpinv_right_derivative_components(
+            components(w, xp), components(dw, xp), components(y, xp)), xp)
 
     def scipy_input(self, x, what: str):
         """``x`` as a float array of one element or a batch of them (``what`` names the
@@ -287,8 +310,7 @@ class _SO3(RotationAlgebra):
         if W.shape == (3, 3) and type(W) is np.ndarray:
             # one matrix: the same entries on floats (0.9 us instead of 3.4 us of fancy
             # indexing; the tangent bundles read every velocity back through a vee)
-            e = W.ravel().tolist()
-            return np.array([0.5 * (e[3 * r + c] - e[3 * c + r]) for r, c in _VEE_PAIRS])
+            return np.array(vee_entries(W.ravel().tolist()))
         return 0.5 * (W[..., _VEE_ROW, _VEE_COL] - W[..., _VEE_COL, _VEE_ROW])
 
     def exp(self, w):
