@@ -23,6 +23,7 @@ from group_list import CLOSED_FORM
 from lieflow.groups import coefficients as coef
 from lieflow.groups.base import bernoulli_coefficients
 from lieflow.groups.matrix import MatrixGroup
+from lieflow.groups.s3 import S3
 from lieflow.groups.se3 import SE3
 from lieflow.groups.so3 import SO3
 
@@ -516,3 +517,75 @@ def test_bundle_kernels_sum_no_series(G, side, monkeypatch):
     assert np.all(np.isfinite(T.dexp(x, x[::-1], side)))
     assert np.all(np.isfinite(T.dexpinv(x, x[::-1], side)))
     assert np.all(np.isfinite(T.log(T.exp(x))))
+
+
+# The bundles compute their kernels on G's kernels on components (lieflow.groups.semidirect,
+# "on components"): the same floating-point operations as composing G's array kernels,
+# so the same numbers bit for bit, for one point (Python floats) and for a batch.
+def bundle_definitions(G, x, y):
+    """``dexp_{x,right}(y)`` and ``dexpinv_{x,right}(y)`` of ``G x| g`` composed from G's
+    array kernels (the class docstring of SemidirectProduct)."""
+    k = G.dim
+    v, u, v2, u2 = x[..., :k], x[..., k:], y[..., :k], y[..., k:]
+    dexp = np.concatenate([G.dexp(v, v2, "right"), G.dexp_right_derivative(v, u, v2)
+                           + G.dexp(v, u2, "right")], axis=-1)
+    a = G.dexpinv(v, v2, "right")
+    if hasattr(G, "dexpinv_right_derivative"):
+        lower = G.dexpinv_right_derivative(v, u, v2) + G.dexpinv(v, u2, "right")
+    else:
+        lower = G.dexpinv(v, u2 - G.dexp_right_derivative(v, u, a), "right")
+    return dexp, np.concatenate([a, lower], axis=-1)
+
+
+def bundle_cases(G, seed):
+    """``(x, y)`` of ``G x| g``: the hostile and random angles of :func:`cases` in the G
+    half of ``x``, the other halves random."""
+    rng = np.random.default_rng(seed)
+    v = cases(G, n_random=10)
+    x = np.concatenate([v, algebra(G, rng, (len(v),))], axis=-1)
+    return x, rng.normal(size=x.shape)
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", BUNDLE_BASES, ids=BUNDLE_IDS)
+def test_bundle_kernels_on_components_equal_the_composition_of_G_kernels(G, side):
+    T = SemidirectProduct(G, side)
+    assert T._algebra_components  # the kernels on components are taken, not the series
+    x, y = bundle_cases(G, 26)
+    for dexpinv_side, sign in (("right", 1.0), ("left", -1.0)):  # dexp_{x,left} = dexp_{-x,right}
+        dexp, dexpinv = bundle_definitions(G, sign * x, y)
+        assert np.array_equal(T.dexp(x, y, dexpinv_side), dexp)  # a batch
+        assert np.array_equal(T.dexpinv(x, y, dexpinv_side), dexpinv)
+        for i in range(len(x)):  # one point: Python floats
+            assert np.array_equal(T.dexp(x[i], y[i], dexpinv_side), dexp[i]), x[i]
+            assert np.array_equal(T.dexpinv(x[i], y[i], dexpinv_side), dexpinv[i]), x[i]
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+def test_bundle_products_on_components_equal_the_general_product(side):
+    # points stored as vectors (S^3's bundle): exp(x) M and M exp(x) on components (NumPy)
+    # against Table I's product of G's array kernels (SemidirectProduct._product)
+    T = SemidirectProduct(S3, side)
+    assert T._point_components
+    x, y = bundle_cases(S3, 27)
+    M = T.exp(y)
+    general = {"right_exp": T._product(*T.unpack(M), *T._exp_parts(x)),
+               "left_exp": T._product(*T._exp_parts(x), *T.unpack(M))}
+    assert np.array_equal(T.right_exp(M, x), general["right_exp"])  # a batch
+    assert np.array_equal(T.left_exp(x, M), general["left_exp"])
+    for i in range(len(x)):  # one point
+        assert np.array_equal(T.right_exp(M[i], x[i]), general["right_exp"][i]), x[i]
+        assert np.array_equal(T.left_exp(x[i], M[i]), general["left_exp"][i]), x[i]
+
+
+@pytest.mark.parametrize("side", ["left", "right"])
+@pytest.mark.parametrize("G", [SO3, SE3], ids=["SO(3)", "SE(3)"])
+def test_one_bundle_element_and_vee_on_floats_equal_the_batch(G, side):
+    # the float paths of one element: the bundle's block (pack) and SE(3)'s vee
+    T = SemidirectProduct(G, side)
+    rng = np.random.default_rng(28)
+    g, w = G.exp(algebra(G, rng, (5,))), rng.normal(size=(5, G.dim))
+    X = rng.normal(size=(5,) + G.point_shape)  # not in the algebra: vee's least squares too
+    for i in range(5):
+        assert np.array_equal(T.pack(g[i], w[i]), T.pack(g[i:i + 1], w[i:i + 1])[0])
+        assert np.array_equal(G.vee(X[i]), G.vee(X[i:i + 1])[0])

@@ -73,9 +73,9 @@ class _SE3(_RigidMotions):
         return assemble(_pose_components(hat_components(x[3:]), x[:3])[:12] + [0.0] * 4, xp, (4, 4))
 
     def vee(self, X):
-        if type(X) is np.ndarray and X.shape == (4, 4):
+        if type(X) is np.ndarray and X.shape == (4, 4) and X.dtype.char == "d":
             # one matrix (the tangent bundle reads every velocity back through a vee): on
-            # floats, SO(3)'s vee of the rotation block, 1.8 us instead of 6.6 us
+            # floats, SO(3)'s vee of the rotation block, 2.7 us instead of 6.4 us
             e = X.ravel().tolist()
             return np.array(e[3:12:4] + vee_entries(e, 4))
         xp = namespace(X)

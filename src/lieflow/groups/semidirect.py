@@ -31,7 +31,7 @@ import math
 
 import numpy as np
 
-from .._backend import asarray, assemble, components, kernel_namespace, namespace
+from .._backend import FLOATS, asarray, assemble, components, kernel_namespace, namespace
 from .base import LieGroup
 from .product import block_matrix, flatten, unflatten
 
@@ -129,8 +129,8 @@ class SemidirectProduct(LieGroup):
         """``[[g, g W], [0, g]]`` (left) or ``[[g, W g], [0, g]]`` (right)."""
         corner = g @ W if self.side == "left" else W @ g
         if type(g) is np.ndarray and g.ndim == 2 and corner.ndim == 2:
-            # one element (the exponential of every move): written into zeros, 4 us for
-            # SE(3)'s bundle instead of 13 us through block_matrix's general layout
+            # one element (the exponential of every move): written into zeros, 4.4 us for
+            # SE(3)'s bundle instead of 13.2 us through block_matrix's general layout
             m = g.shape[0]
             out = np.zeros((2 * m, 2 * m))
             out[:m, :m], out[:m, m:], out[m:, m:] = g, corner, g
@@ -227,12 +227,13 @@ class SemidirectProduct(LieGroup):
 
     # For a G not stored as matrices, exp(x) M and M exp(x) are Table I's product of the
     # parts: the exponential is not packed into an element to be unpacked again (S^3's
-    # bundle: 40 us -> 31 us a move). Matrix points keep the block product.
+    # bundle: 40 us -> 31 us a move), and on NumPy it is computed on components (12 us).
+    # Matrix points keep the block product.
     def left_exp(self, x, M):
         if self.matrix_points:
             return super().left_exp(x, M)
-        if self._point_components:
-            xp = kernel_namespace(x, M)
+        xp = self._point_namespace(x, M)
+        if xp is not None:
             m, s = components(M, xp), self._size
             return assemble(self._product_components(*self._exp_components(components(x, xp)),
                                                      m[:s], m[s:]), xp)
@@ -241,12 +242,24 @@ class SemidirectProduct(LieGroup):
     def right_exp(self, M, x):
         if self.matrix_points:
             return super().right_exp(M, x)
-        if self._point_components:
-            xp = kernel_namespace(M, x)
+        xp = self._point_namespace(M, x)
+        if xp is not None:
             m, s = components(M, xp), self._size
             return assemble(self._product_components(m[:s], m[s:],
                                                      *self._exp_components(components(x, xp))), xp)
         return self._product(*self.unpack(M), *self._exp_parts(x))
+
+    def _point_namespace(self, *arrays):
+        """The namespace (:func:`~lieflow._backend.kernel_namespace`) in which to compute a
+        product on components (:meth:`_product_components`), or None for the general
+        composition (:meth:`_product`): for a ``G`` without the kernels, and on JAX, where
+        XLA compiles the composition of ``G``'s array kernels into a faster loop (the
+        spacecraft's compiled rkmk4 on S^3's bundle: 0.83 us of CPU time per step, against
+        1.0-1.3 on components)."""
+        if not self._point_components:
+            return None
+        xp = kernel_namespace(*arrays)
+        return xp if xp is FLOATS or xp is np else None
 
     def log(self, M):
         # Table II, row 2
@@ -381,9 +394,11 @@ class SemidirectProduct(LieGroup):
     # and assemble once: the formulas of the class docstring in the floating-point
     # operations of G's array kernels (one point or a batch: the same numbers as composing
     # those, bit for bit), without converting to arrays and back between G's kernels and
-    # without splitting and joining vectors. On one point (Python floats, the rkmk4 steps
-    # of benchmarks/second_order.py), measured per call: SE(3) x| se(3)'s dexpinv XX us ->
-    # XX, S^3 x| su(2)'s XX -> XX and its right_exp XX -> XX.
+    # without splitting and joining vectors. On one point (Python floats: the steps of
+    # benchmarks/second_order.py), measured per call (CPU time, best of 9 x 20000):
+    # SE(3) x| se(3)'s dexpinv 56 -> 43 us, S^3 x| su(2)'s 22 -> 13 us and its right_exp
+    # 31 -> 12 us (rkmk4's semidirect/direct time per step, the spacecraft: 1.66 -> 1.1).
+    # Products stay on G's array kernels under JAX (_point_namespace).
 
     def _halves(self, x):
         """The components ``x`` of an algebra vector split into those of ``(v, u)``."""
@@ -419,7 +434,8 @@ class SemidirectProduct(LieGroup):
         return G.exp_components(v), G.dexp_right_components(oriented, u)
 
     def _product_components(self, g1, w1, g2, w2):
-        """Table I's product (:meth:`_product`) on components."""
+        """Table I's product on components: :meth:`_product`'s operations, in its order
+        (tests/test_closed_forms.py compares the two bit for bit)."""
         G = self.G
         if self.side == "left":
             return G.compose_components(g1, g2) + _add(G.Ad_components(G.inverse_components(g2), w1), w2)

@@ -208,8 +208,8 @@ class RotationAlgebra(LieGroup):
     # The kernels below are each written once on components (lists, lieflow._backend.
     # components) as ``*_components`` methods; the array kernels wrap them, and the tangent
     # bundle of the group (lieflow.groups.semidirect) calls them on the components it
-    # holds, so that its dexpinv is one kernel with one conversion each way (the bundle's
-    # float path: S^3 x| su(2)'s dexpinv 22.7 -> 11 us).
+    # holds, so that its dexpinv is one kernel with one conversion each way (S^3 x| su(2)'s,
+    # on one point: 22 -> 13 us).
 
     def dexp_right_components(self, u, v):
         """``dexp_{u,right}(v) = J_l(u) v`` on components (the kernel of :meth:`_dexp_right`)."""
