@@ -69,16 +69,16 @@ class SemidirectProduct(LieGroup):
     derivative of its dexpinv (``G.dexpinv_right_derivative``: SO(3) and S^3), the
     lower-left block of ``dexpinv`` is that derivative, ``-A^-1 C A^-1 = d/ds
     dexpinv_{v+su,right}`` (the same argument with ``f(z) = z/(e^z - 1)``), which needs
-    two coefficients where the block inverse needs five. The bundle calls these and
-    ``G``'s ``dexp`` and ``dexpinv`` in their forms on components (the ``*_components``
-    methods named in :data:`_ALGEBRA_COMPONENTS`; for points stored as vectors also
-    ``G``'s group operations, :data:`_POINT_COMPONENTS`), so that each of its kernels
-    converts its arguments and its result once ("on components" below). Otherwise
-    ``dexp`` is the base class's series in the closed-form bracket, which is entire but
-    whose terms cancel, so its error grows like ``eps e^|ad_v|``: round-off for the
-    angles below 2 pi that ``log`` and steps produce, 4e-14 at ``|ad_v| = 10``, 1e-9 at
-    20; and ``C`` in ``dexpinv`` comes from that series, with ``A^-1`` from
-    ``G.dexpinv`` (its closed form where it has one).
+    two coefficients where the block inverse needs five. The bundle takes these, and
+    ``G``'s ``dexp`` and ``dexpinv``, in their forms on components (the methods named in
+    ``_ALGEBRA_COMPONENTS``, and ``dexpinv_right_derivative_components``; for points
+    stored as vectors also ``G``'s group operations, ``_POINT_COMPONENTS``), so that
+    each of its kernels converts its arguments and its result once ("on components"
+    below). Otherwise (a ``G`` without them) ``dexp`` is the base class's series in the
+    closed-form bracket, which is entire but whose terms cancel, so its error grows like
+    ``eps e^|ad_v|``: round-off for the angles below 2 pi that ``log`` and steps
+    produce, 4e-14 at ``|ad_v| = 10``, 1e-9 at 20; and ``C`` in ``dexpinv`` comes from
+    that series, with ``A^-1`` from ``G.dexpinv`` (its closed form where it has one).
 
     Parameters
     ----------
