@@ -76,8 +76,9 @@ def series_only(on=True):
     SE_2(3), S3 x| s3: within 2 ulp over 20 steps). At or above the bound every
     coefficient of the angle is NaN, which reaches the result (see
     :func:`lieflow.jax_runtime.speculate`, which then runs the full kernels).
-    Measured on Example 23 (rkmk4, one CPU device): an ensemble's trajectory-step 530 ->
-    406 ns, lieflow's own part of it (with a field of negligible cost) 178 -> 54 ns.
+    Measured on Example 23 (rkmk4, ``benchmarks/compiled.py --quick``): an ensemble's
+    trajectory-step on one CPU device 535 -> 451 ns (1.42 -> 1.10 times the bare loop),
+    lieflow's own part of it (a field of negligible cost, two devices) 94 -> 35 ns.
     """
     before = getattr(_MODE, "series", False)
     _MODE.series = on
