@@ -835,3 +835,23 @@ def test_an_ensemble_with_a_large_angle_is_the_full_ensemble():
     for i in range(5):
         one = lf.solve(gen, y0s[i], (0.0, 2.0), h=0.4, action=action)
         np.testing.assert_allclose(np.asarray(ens.y)[:, i], one.y, rtol=0, atol=1e-14)
+
+
+def test_integrate_with_a_generator_closing_over_a_tracer():
+    """``lf.integrate`` called with concrete arguments but a generator that closes over the
+    user's tracer (``vmap`` or ``grad`` over a parameter): the speculative run's result is
+    a tracer, which cannot be checked, so the full kernels run; the numbers are the
+    single calls' and the derivative the central difference's."""
+    jax_runtime.setup()
+    jnp = jax.numpy
+
+    def final(k):
+        gen = lambda t, y: k * jnp.stack([jnp.sin(y[2, 1]), y[0, 2], y[1, 0]])  # noqa: E731
+        return lf.integrate(gen, example23.Y0, 0.0, 1.0, 50, action=lf.LeftAction(lf.SO3))[0, 0]
+
+    ks = jnp.array([1.0, 2.0])
+    np.testing.assert_allclose(np.asarray(jax.vmap(final)(ks)),
+                               [float(final(k)) for k in (1.0, 2.0)], rtol=0, atol=1e-15)
+    e = 1e-6  # central difference: truncation ~e^2, round-off ~eps/e
+    fd = (float(final(2.0 + e)) - float(final(2.0 - e))) / (2 * e)
+    assert abs(float(jax.grad(final)(2.0)) - fd) < 1e-8

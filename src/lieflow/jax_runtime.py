@@ -55,6 +55,7 @@ import numpy as np
 from .actions import Action
 from .groups import coefficients
 from .methods import System
+from .validation import traced
 
 _modules = []
 
@@ -376,6 +377,8 @@ def speculate(build, key, call, ok, series=True):
         known_full, name = False, None
     if not known_full:
         out = call(cached(build, *key, True))
+        if traced(out):  # inside the user's trace after all (a generator closing over a
+            return call(cached(build, *key, False))  # tracer): nothing can be checked
         if ok(out):
             return out
         if name is not None:
