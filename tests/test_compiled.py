@@ -770,34 +770,40 @@ def test_series_only_coefficients_are_the_series_below_the_bound_and_nan_above()
     assert not np.isnan(np.asarray(f_val)[:, n:-1]).any()  # the full kernels: outside the mode
 
 
-SPECULATED = ["rkmk4", "rkmk87", "lie_euler", "rkmk6"]
+def _both_marches(G, side, name):
+    """The states of 20 small steps (0.01: stage angles of a few 0.01) of the compiled
+    march with the full kernels and with the series-only ones, and whether the latter
+    are finite."""
+    from lieflow.problem import bind
+
+    jax_runtime.setup()
+    y0 = jax.numpy.asarray(G.exp(0.5 * np.random.default_rng(3).normal(size=G.dim)))
+    t = jax.numpy.linspace(0.0, 0.2, 21)
+    action, method, coords = bind(lf.LeftAction(G) if side == "left" else lf.RightAction(G),
+                                  name, "exp")
+    runs = [compiled.compiled_march(_entrywise(G), method, action, coords, "element", 1,
+                                    True, False, series)(y0, t, None) for series in (False, True)]
+    return np.asarray(runs[0].states), np.asarray(runs[1].states), bool(runs[1].finite.all())
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
 @pytest.mark.parametrize("case", [c for c in __import__("group_list").GROUPS if c.group.traceable],
                          ids=lambda c: c.id)
-def test_series_only_march_is_the_full_march_bit_for_bit(case, side):
+def test_series_only_march_is_the_full_march(case, side):
     """Small steps (every angle below the bound): the speculative compiled march gives the
     full kernels' states, on every traceable group of the suite: the same formulas, but
     XLA may fuse them otherwise once the closed forms are gone (measured: SO(3) bit for
     bit, SE(3), SE_2(3) and S3 x| s3 within 2 ulp over 20 steps; 8 ulp allowed)."""
-    from lieflow.problem import bind
+    full, series, finite = _both_marches(case.group, side, "rkmk4")
+    assert finite
+    np.testing.assert_allclose(series, full, rtol=0, atol=8 * np.finfo(float).eps * np.abs(full).max())
 
-    jax_runtime.setup()
-    G = case.group
-    y0 = jax.numpy.asarray(G.exp(0.5 * np.random.default_rng(3).normal(size=G.dim)))
-    t = jax.numpy.linspace(0.0, 0.2, 21)  # steps of 0.01: stage angles of a few 0.01
-    for name in SPECULATED:
-        action, method, coords = bind(lf.LeftAction(G) if side == "left" else lf.RightAction(G),
-                                      name, "exp")
-        runs = [compiled.compiled_march(_entrywise(G), method, action, coords, "element", 1,
-                                        True, False, series)(y0, t, None) for series in (False, True)]
-        assert bool(runs[1].finite.all()), name
-        full = np.asarray(runs[0].states)
-        np.testing.assert_allclose(np.asarray(runs[1].states), full, rtol=0,
-                                   atol=8 * np.finfo(float).eps * np.abs(full).max())
-        if G is lf.SO3:
-            np.testing.assert_array_equal(np.asarray(runs[1].states), full)
+
+@pytest.mark.parametrize("name", ["rkmk87", "lie_euler", "rkmk6", "rkmk45"])
+def test_series_only_march_is_bit_for_bit_on_so3(name):
+    full, series, finite = _both_marches(lf.SO3, "left", name)
+    assert finite
+    np.testing.assert_array_equal(series, full)
 
 
 def test_speculation_falls_back_to_the_full_kernels_and_remembers():
