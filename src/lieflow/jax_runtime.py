@@ -364,9 +364,11 @@ def speculate(build, key, call, ok, series=True):
     kernels' numbers (to round-off: see ``series_only``; the generator runs the full
     kernels), and an angle at or above it makes a NaN in that stage's value, whatever the
     generator makes of the NaN stage point (every coefficient of the angle is NaN, those
-    of ``dexpinv`` too), and so in the new state: a finite result is the full result. A run that fails anyway (a generator that returns NaN) costs a
-    second one, once per key. Adaptive steps would reject a NaN step and shrink it
-    instead: they always run the full kernels.
+    of ``dexpinv`` too), and so in the new state: a finite result is the full result. A
+    run that fails anyway (a generator that returns NaN) costs a second one, once per
+    key. Adaptive steps would reject a NaN step and shrink it instead: they always run
+    the full kernels. A result that is a tracer (a generator closing over the caller's
+    tracer) cannot be checked: the full one runs.
     """
     if not series:
         return call(cached(build, *key, False))
@@ -428,8 +430,7 @@ class JaxSystem(System):
                 f"{type(err).__name__}: {str(err).splitlines()[0]}") from err
         if xi.shape != self.xi_shape:
             if xi.size == math.prod(self.xi_shape) and xi.ndim <= 1:
-                xi = xi.reshape(self.xi_shape)
-            else:
-                raise ValueError(f"generator returned shape {xi.shape}; {self.group.name} "
-                                 f"needs algebra vectors of shape {self.xi_shape}")
+                return xi.reshape(self.xi_shape)
+            raise ValueError(f"generator returned shape {xi.shape}; {self.group.name} needs "
+                             f"algebra vectors of shape {self.xi_shape}")
         return xi
