@@ -103,3 +103,17 @@ SO3_TWINS = {
     "s3_left": PROBLEMS["so3_left"],
     "s3_right": Problem("so3_right", _so3_left, lf.SO3.exp(_ROTATION0), lf.RightAction(lf.SO3), 1.0),
 }
+
+
+def entrywise(G):
+    """A generator of ``G`` computed entry by entry from the point's entries (for any
+    point shape), so that a batch and one point get the same numbers; NumPy or JAX."""
+    n_point = len(G.point_shape)
+
+    def generator(t, y):
+        xp = namespace(y)
+        entries = y.reshape(y.shape[:y.ndim - n_point] + (-1,))
+        pick = [(3 * j + 1) % entries.shape[-1] for j in range(G.dim)]
+        return xp.sin(2.0 * entries[..., pick]) + 0.3 * xp.cos(t)
+
+    return generator

@@ -22,7 +22,7 @@ from lieflow import compiled, control, jax_runtime  # noqa: E402
 from lieflow.examples import example23  # noqa: E402
 from lieflow.methods import METHODS  # noqa: E402
 
-from problems import PROBLEMS  # noqa: E402
+from problems import PROBLEMS, entrywise  # noqa: E402
 
 jax_runtime.setup()  # float64 on, before anything below is traced
 #: the compiled path of lf.solve
@@ -724,18 +724,6 @@ def test_small_matmul_stays_in_the_compiled_loop(shapes):
 
 # -- speculation: lieflow's series-only kernels first (lieflow.jax_runtime.speculate) ----------
 
-def _entrywise(G):
-    """A traceable generator of ``G`` from the point's entries, any point shape."""
-    n_point = len(G.point_shape)
-
-    def generator(t, y):
-        entries = y.reshape(y.shape[:y.ndim - n_point] + (-1,))
-        pick = [(3 * j + 1) % entries.shape[-1] for j in range(G.dim)]
-        return jax.numpy.sin(2.0 * entries[..., pick]) + 0.3 * jax.numpy.cos(t)
-
-    return generator
-
-
 def test_series_only_coefficients_are_the_series_below_the_bound_and_nan_above():
     from lieflow.groups import coefficients as coef
 
@@ -781,7 +769,7 @@ def _both_marches(G, side, name):
     t = jax.numpy.linspace(0.0, 0.2, 21)
     action, method, coords = bind(lf.LeftAction(G) if side == "left" else lf.RightAction(G),
                                   name, "exp")
-    runs = [compiled.compiled_march(_entrywise(G), method, action, coords, "element", 1,
+    runs = [compiled.compiled_march(entrywise(G), method, action, coords, "element", 1,
                                     True, False, series)(y0, t, None) for series in (False, True)]
     return np.asarray(runs[0].states), np.asarray(runs[1].states), bool(runs[1].finite.all())
 
@@ -813,10 +801,10 @@ def test_speculation_falls_back_to_the_full_kernels_and_remembers():
 
     def dropping(t, y):
         # a generator that drops NaN from its input: a NaN stage point gives a finite value
-        xi = _entrywise(G)(t, y)
+        xi = entrywise(G)(t, y)
         return jax.numpy.where(jax.numpy.isnan(y[0, 0]), 0.0, xi)
 
-    for gen in (_entrywise(G), dropping):
+    for gen in (entrywise(G), dropping):
         small = lf.solve(gen, y0, (0.0, 1.0), h=0.01, action=action, backend="jax")
         # steps of 0.5: stage angles near 0.5, beyond the series: the full kernels' numbers
         big = lf.solve(gen, y0, (0.0, 3.0), h=0.5, action=action, backend="jax")
@@ -836,7 +824,7 @@ def test_an_ensemble_with_a_large_angle_is_the_full_ensemble():
     jax_runtime.setup()
     G, action = lf.SO3, lf.LeftAction(lf.SO3)
     y0s = lf.SO3.exp(0.5 * np.random.default_rng(3).normal(size=(5, 3)))
-    gen = _entrywise(G)
+    gen = entrywise(G)
     ens = lf.solve_ensemble(gen, y0s, (0.0, 2.0), h=0.4, action=action, backend="jax")
     for i in range(5):
         one = lf.solve(gen, y0s[i], (0.0, 2.0), h=0.4, action=action)

@@ -14,7 +14,7 @@ from lieflow.examples import example23
 from lieflow.methods import METHODS
 
 from group_list import GROUPS
-from problems import PROBLEMS
+from problems import PROBLEMS, entrywise
 
 ACTION = example23.ACTION
 
@@ -98,19 +98,6 @@ def test_numpy_ensemble_equals_single_solves_bit_for_bit(method, group):
     for i in range(len(y0s)):
         single = lf.solve(generator, y0s[i], (0.0, 2.0), h=0.05, method=method, action=action)
         np.testing.assert_array_equal(ens.y[:, i], single.y)
-
-
-def entrywise(G):
-    """A generator of ``G`` computed entry by entry from the point's entries (for any
-    point shape), so that a batch and one point get the same numbers."""
-    n_point = len(G.point_shape)
-
-    def generator(t, y):
-        entries = y.reshape(y.shape[:y.ndim - n_point] + (-1,))
-        pick = [(3 * j + 1) % entries.shape[-1] for j in range(G.dim)]
-        return np.sin(2.0 * entries[..., pick]) + 0.3 * np.cos(t)
-
-    return generator
 
 
 @pytest.mark.parametrize("side", ["left", "right"])
