@@ -118,6 +118,82 @@ def test_vectorized_and_looped_stencils_agree():
     b = lf.linearize(NAV, Y0, (0.0, 0.5), h=0.05, action=RIGHT, noise_dim=6, vectorized=False)
     # the same arithmetic, batched or one by one: equal to a few ulps of the entries
     assert rel(a.Phi, b.Phi) < 1e-13 and rel(a.G, b.G) < 1e-13
+    # evaluations at one point each, however they are batched: 10 steps of 4 stages, the
+    # nominal point and the 4 (9 + 6) perturbed ones
+    assert a.nfev == b.nfev == 10 * 4 * (1 + 60)
+
+
+@pytest.mark.parametrize("save", ["all", "final"])
+def test_an_empty_span_gives_the_initial_state(save):
+    lin = lf.linearize(NAV, Y0, (1.0, 1.0), h=0.1, action=RIGHT, noise_dim=6, P0=np.eye(9),
+                       save=save)
+    assert lin.success and lin.t[-1] == 1.0 and len(lin.t) == (1 if save == "all" else 2)
+    np.testing.assert_array_equal(lin.Phi[-1], np.eye(9))
+    np.testing.assert_array_equal(lin.P[-1], np.eye(9))
+    np.testing.assert_array_equal(lin.y[-1], Y0)
+
+
+@pytest.mark.parametrize("method", ["rkmk4", "rkmk4_opt", "cf4", "rk4"])
+def test_blocks_of_steps_give_the_step_by_step_derivatives(method, monkeypatch):
+    # the perturbed steps of many steps run as one batch, each step's time rescaled to [0, 1];
+    # a grid with a short last step (0.05 after ten of 0.1) has two step sizes in one block
+    from lieflow import linearization
+
+    def run():
+        return lf.linearize(NAV, Y0, (0.0, 1.05), h=0.1, action=RIGHT, method=method,
+                            noise_dim=6, vectorized=True)
+
+    whole = run()
+    monkeypatch.setattr(linearization, "BLOCK_POINTS", 60)  # one step per block
+    single = run()
+    monkeypatch.setattr(linearization, "BLOCK_POINTS", 180)  # blocks of 3: 3 + 3 + 3 + 2
+    blocks = run()
+    assert whole.success and len(whole.F) == 11 and whole.t[-1] == 1.05
+    # the same arithmetic in batches of other sizes: equal to round-off of the entries
+    for other in (single, blocks):
+        assert rel(other.F, whole.F) < 1e-13 and rel(other.G, whole.G) < 1e-13
+        np.testing.assert_array_equal(other.y, whole.y)
+    # and the short last step's derivative is that step's own (central differences of one
+    # step from the nominal state at t = 1.0, to their ~1e-10)
+    def last_step(y):
+        return lf.solve(nominal(NAV), y, (1.0, 1.05), h=0.05, action=RIGHT, method=method,
+                        check=False).y[-1]
+
+    eps, J = 1e-5, np.zeros((9, 9))
+    for j in range(9):
+        e = eps * np.eye(9)[j]
+        J[:, j] = (difference(lf.SE23, whole.y[-1], last_step(perturb(lf.SE23, whole.y[-2], e, "right")), "right")
+                   - difference(lf.SE23, whole.y[-1], last_step(perturb(lf.SE23, whole.y[-2], -e, "right")), "right")) / (2 * eps)
+    assert rel(whole.F[-1], J) < 1e-8
+
+
+def test_a_perturbed_step_failing_mid_block_keeps_the_steps_before(monkeypatch):
+    # the nominal solve runs through; the generator fails on perturbed noise inputs after
+    # t = 0.42, so the derivative of the step from t = 0.4 (stage time 0.45) is missing
+    from lieflow import linearization
+
+    def gen(t, y, w):
+        if t > 0.42 and np.any(w != 0.0):
+            raise RuntimeError("saturated")
+        return NAV(t, y, w)
+
+    for points in (8192, 120):  # one block, and blocks of two steps (the failure in the third)
+        monkeypatch.setattr(linearization, "BLOCK_POINTS", points)
+        for vectorized in (True, False):
+            lin = lf.linearize(gen, Y0, (0.0, 1.0), h=0.1, action=RIGHT, noise_dim=6,
+                               vectorized=vectorized, P0=np.eye(9), save="final")
+            assert not lin.success and "saturated" in lin.message and "0.45" in lin.message
+            assert lin.t.tolist() == [0.0, 0.4]
+            full = lf.linearize(NAV, Y0, (0.0, 0.4), h=0.1, action=RIGHT, noise_dim=6,
+                                vectorized=vectorized, P0=np.eye(9))
+            np.testing.assert_array_equal(lin.y[-1], full.y[-1])
+            assert rel(lin.P[-1], full.P[-1]) < 1e-13
+
+
+def test_a_generator_that_cannot_take_a_batch_is_named():
+    with pytest.raises(ValueError, match=r"vectorized=True.*60 perturbed points.*\(60, 9\)"):
+        lf.linearize(lambda t, y, w: NAV(t, y, w).reshape(-1)[:9], Y0, (0.0, 0.5), h=0.1, action=RIGHT,
+                     noise_dim=6, vectorized=True)
 
 
 def test_phi_is_the_product_of_the_steps_and_n_steps_matches_h():

@@ -41,9 +41,13 @@ How the derivatives are computed:
   ``(8 (D(e) - D(-e)) - (D(2e) - D(-2e))) / (12 e)`` of the step map along each of the
   ``dim + m`` coordinate directions, ``D`` the tangent coordinates of the perturbed step
   relative to the nominal one. Its truncation error is ``O(e^4)`` and its round-off
-  ``O(eps / e)``: about 1e-12 relative with ``e = fd_step = 1e-3`` on problems whose step
-  map is smooth on that scale. The ``4 (dim + m)`` perturbed steps are one batched step
-  when the generator accepts batches (``vectorized=True``).
+  ``O(eps / e)``: about 1e-12 with ``e = fd_step = 1e-3``, relative to the entries of
+  ``F`` (near the identity), on problems whose step map is smooth on that scale. ``G``
+  has errors of the same absolute size, but its entries scale with the step ``h``, so
+  relative to ``G`` they are larger (the IMU at 200 Hz: ``F`` 3e-12, ``G`` 2.5e-10, its
+  smallest blocks 1e-7). The ``4 (dim + m)`` perturbed steps of many steps run as one
+  batched step (:class:`_StepJacobians`); the generator is called with each step's
+  points at once when it accepts batches (``vectorized=True``), else point by point.
 """
 
 from __future__ import annotations
@@ -158,7 +162,7 @@ def linearize(generator, y0, t_span, h=None, n_steps=None, method="rkmk4", actio
         when ``P0`` is given, and how the run ended (``success``, ``message``): a
         generator that fails mid-run keeps the steps before it.
     """
-    check_not_traced(y0, t_span, h, args)
+    check_not_traced("lf.linearize", y0, t_span, h, args)
     check_callable(generator, "generator", "generator(t, y)")
     if perturbation not in PERTURBATIONS:
         raise ValueError(f"perturbation must be one of {PERTURBATIONS} ('right': y = ybar exp(d), "
@@ -246,8 +250,12 @@ class _Spec:
     def system(self, problem, w, system_type=System, batch_shape=()):
         """The problem's generator with noise ``w`` (``(m,)`` or ``(B, m)``) bound."""
         if self.m:
-            return system_type(_with_noise(self.generator, self.args, w), problem.action,
-                               problem.coordinates, batch_shape, problem.kind)
+            system = system_type(_with_noise(self.generator, self.args, w), problem.action,
+                                 problem.coordinates, batch_shape, problem.kind)
+            system.call = ("generator(t, y" + (", args" if self.args is not None else "")
+                           + f", w) with the noise input w of shape {np.shape(w)} (noise_dim = "
+                           f"{self.m})")
+            return system
         return system_type(self.generator, problem.action, problem.coordinates, batch_shape,
                            problem.kind, self.args)
 
@@ -272,58 +280,204 @@ def _finish(problem, spec, t, ys, Phis, Ps, Fs, Gs, nfev, outcome, facts, xp=np)
 
 
 def _linearize_numpy(problem, spec, t, P0, S, vectorized, e):
-    group, method, m = problem.action.group, problem.method, spec.m
-    d = group.dim
-    nominal = spec.system(problem, np.zeros(m))
-    deltas, noises = _directions(d, m, e)
-    B = len(deltas)
-    y, f0 = problem.y0, None
-    Phi, P = np.eye(d), P0
-    ys, Fs, Gs, Phis, Ps = [y], [], [], [Phi], [P]
-    nfev, outcome, facts = 0, Outcome.COMPLETED, {}
-    for k in range(len(t) - 1):
+    method, d = problem.method, problem.action.group.dim
+    nominal = spec.system(problem, np.zeros(spec.m))
+    jacobians = _StepJacobians(problem, spec, vectorized, e)
+    y, f0, Phi, P = problem.y0, None, np.eye(d), P0
+    ys, Phis, Ps, Fs, Gs = [y], [Phi], [P], [], []
+    done, n, failure = 0, len(t) - 1, None
+    # a block of nominal steps, then their derivatives together: the memory of a block,
+    # whatever the length of the solve
+    while done < n and failure is None:
+        block, f0, failure = _march(method, nominal, t, done, min(done + jacobians.block, n), y, f0)
+        J, unlinearised = jacobians.of(t[done:done + len(block) + 1], [y] + block)
+        failure = unlinearised or failure  # the earlier of the two, when both fail
+        for k, Jk in enumerate(J, start=done):
+            F, G = Jk[:, :d], Jk[:, d:]
+            Phi, P = accumulate(np, F, G, t[k + 1] - t[k], Phi, P, S)
+            if spec.save == "all":
+                Phis.append(Phi), Ps.append(P), Fs.append(F), Gs.append(G)
+        if J:
+            y = block[len(J) - 1]
+            if spec.save == "all":
+                ys.extend(block[:len(J)])
+        done += len(J)
+    outcome, facts = (Outcome.COMPLETED, {}) if failure is None else (failure.outcome, failure.facts)
+    nfev = nominal.nfev + jacobians.nfev
+    if spec.save == "final":
+        return _finish(problem, spec, t[[0, done]], [ys[0], y], [Phis[0], Phi],
+                       None if P0 is None else [P0, P], None, None, nfev, outcome, facts)
+    return _finish(problem, spec, t[:done + 1], ys, Phis, None if P0 is None else Ps, Fs, Gs,
+                   nfev, outcome, facts)
+
+
+def _march(method, system, t, k0, k1, y, f0):
+    """The nominal fixed steps ``k0 .. k1 - 1`` of the grid ``t`` from ``y`` (``f0``: the
+    generator there, or None): ``(states, f0, failure)``, the states reached after ``y``,
+    the generator at the last (first same as last), and the
+    :class:`~lieflow.recorder.StepFailure` of a step that failed (None if none did)."""
+    states = []
+    for k in range(k0, k1):
         hk = t[k + 1] - t[k]
         try:
-            r = method.step(nominal, t[k], y, hk, f0)
+            r = method.step(system, t[k], y, hk, f0)
             if not np.isfinite(r.y).all():
-                raise locate_nonfinite(method, nominal, t[k], y, hk)
-            Y = perturb(group, np.broadcast_to(y, (B,) + y.shape), deltas, spec.perturbation)
-            if vectorized:
-                batch = spec.system(problem, noises, batch_shape=(B,))
-                Yn = method.step(batch, t[k], Y, hk).y
-                nfev += batch.nfev
-            else:
-                Yn = []
-                for j in range(B):
-                    one = spec.system(problem, noises[j])
-                    Yn.append(method.step(one, t[k], Y[j], hk).y)
-                    nfev += one.nfev
-                Yn = np.array(Yn)
-            D = difference(group, np.broadcast_to(r.y, Yn.shape), Yn, spec.perturbation)
-            J = np.einsum("s,jsi->ij", _WEIGHTS, D.reshape(d + m, 4, d)) / e
-            if not np.isfinite(J).all():
-                raise StepFailure(Outcome.SOLVER_FAILED, reason=(
-                    f"the linearisation of the step from t = {float(t[k])!r} is not finite (a "
-                    f"step perturbed by fd_step = {e:g} left the generator's domain: take a "
-                    f"smaller fd_step)"))
+                raise locate_nonfinite(method, system, t[k], y, hk)
         except GeneratorError as err:
-            outcome, facts = err.outcome, err.facts
-            break
+            return states, f0, StepFailure.of(err)
         except StepFailure as failure:
-            outcome, facts = failure.outcome, failure.facts
-            break
-        F, G = J[:, :d], J[:, d:]
-        Phi, P = accumulate(np, F, G, hk, Phi, P, S)
+            return states, f0, failure
         y, f0 = r.y, r.f_new
-        if spec.save == "all":
-            ys.append(y), Fs.append(F), Gs.append(G), Phis.append(Phi), Ps.append(P)
-    done = k + 1 if outcome == Outcome.COMPLETED else k  # steps taken
-    if spec.save == "final":
-        t, ys, Phis, Ps, Fs, Gs = t[[0, done]], [ys[0], y], [Phis[0], Phi], [Ps[0], P], None, None
-    else:
-        t = t[:done + 1]
-    return _finish(problem, spec, t, ys, Phis, None if P0 is None else Ps, Fs, Gs,
-                   nominal.nfev + nfev, outcome, facts)
+        states.append(y)
+    return states, f0, None
+
+
+#: Perturbed points per batched step of :class:`_StepJacobians`: the per-point cost of a
+#: batched rkmk4 step on SE_2(3) (the IMU) fell from 0.15 of a one-point step at 60 points
+#: to 0.014 at 6000 and 0.0136 at 30 720; past a few thousand nothing more is gained.
+BLOCK_POINTS = 8192
+
+
+class _BlockFailure(Exception):
+    """The generator failed on the ``index``-th step of a block (``error``, a
+    :class:`~lieflow.methods.GeneratorError`)."""
+
+    def __init__(self, index, error):
+        super().__init__(str(error))
+        self.index, self.error = index, error
+
+
+class _StepJacobians:
+    """The derivatives ``J_k = [F_k, G_k]`` (``(dim, dim + m)``) of the steps of a nominal
+    solve by the fourth-order central difference (module docstring), many steps at once.
+
+    A step's derivative needs only its start ``(t_k, y_k)`` and size ``h_k``, all known once
+    the nominal solve has run, so the ``4 (dim + m)`` perturbed steps of up to
+    :data:`BLOCK_POINTS` / ``(4 (dim + m))`` consecutive steps are one batched step of the
+    method: NumPy's per-operation cost is then spread over thousands of points (the IMU's
+    hour: about 0.8 one-point steps for a step's 60 perturbed points, against 9 when they
+    were batched step by step). Steps of different sizes and times share the batch through
+    a change of time: the step of size ``h_k`` from ``t_k`` for the generator ``xi`` is the
+    step of size 1 from 0 for ``s -> h_k xi(t_k + s h_k, .)``, which every method computes
+    with the same formulas (each uses ``h`` only to scale generator values), so the
+    perturbed steps differ from the nominal ones in rounding alone, which the central
+    difference cancels to first order. The generator is still called once per step and
+    stage with that step's points (``vectorized``) or once per point: its time is then one
+    float, as :func:`lieflow.solve` gives it.
+    """
+
+    def __init__(self, problem, spec, vectorized, e):
+        self.problem, self.spec, self.vectorized, self.e = problem, spec, vectorized, e
+        d, m = problem.action.group.dim, spec.m
+        self.deltas, self.noises = _directions(d, m, e)
+        self.block = max(1, BLOCK_POINTS // len(self.deltas))
+        self.nfev = 0
+
+    def of(self, t, ys):
+        """``(J, failure)``: the list of the ``J_k`` of the steps from ``ys[k]`` to
+        ``ys[k + 1]`` on the grid ``t``, up to the first step whose derivative cannot be
+        computed (its :class:`~lieflow.recorder.StepFailure`, else None)."""
+        out, k0, n = [], 0, len(ys) - 1
+        k1 = min(self.block, n)
+        while k0 < n:
+            try:
+                J = self._block(t, ys, k0, k1)
+            except _BlockFailure as failure:
+                if failure.index == 0:
+                    return out, StepFailure.of(failure.error)
+                k1 = k0 + failure.index  # the steps before the failing one, again
+                continue
+            finite = np.isfinite(J).reshape(len(J), -1).all(axis=1)
+            if not finite.all():
+                bad = k0 + int(np.argmin(finite))
+                out.extend(J[: bad - k0])
+                return out, StepFailure(Outcome.SOLVER_FAILED, reason=(
+                    f"the linearisation of the step from t = {float(t[bad])!r} is not finite "
+                    f"(a step perturbed by fd_step = {self.e:g} left the generator's domain: "
+                    f"take a smaller fd_step)"))
+            out.extend(J)
+            k0, k1 = k1, min(k1 + self.block, n)
+        return out, None
+
+    def _block(self, t, ys, k0, k1):
+        """The ``J_k`` of steps ``k0 .. k1 - 1``, ``(k1 - k0, dim, dim + m)``."""
+        group, perturbation = self.problem.action.group, self.spec.perturbation
+        K, g, d = k1 - k0, len(self.deltas), group.dim
+        start, end = np.array(ys[k0:k1]), np.array(ys[k0 + 1:k1 + 1])
+        Y = perturb(group, np.repeat(start, g, axis=0), np.tile(self.deltas, (K, 1)), perturbation)
+        system = _RescaledSteps(self, t[k0:k1], t[k0 + 1:k1 + 1] - t[k0:k1], g)
+        Yn = self.problem.method.step(system, 0.0, Y, 1.0).y
+        D = difference(group, np.repeat(end, g, axis=0), Yn, perturbation)
+        return np.einsum("s,kjsi->kij", _WEIGHTS, D.reshape(K, g // 4, 4, d)) / self.e
+
+
+class _RescaledSteps(System):
+    """The perturbed points of ``K`` steps as one batch (``g`` points per step, step-major),
+    each step's time rescaled to ``[0, 1]`` (:class:`_StepJacobians`): ``f(s, Y)`` is
+    ``h_k xi(t_k + s h_k, Y)`` for the points of step ``k``."""
+
+    def __init__(self, owner: _StepJacobians, t, h, g):
+        problem = owner.problem
+        super().__init__(None, problem.action, problem.coordinates, (len(t) * g,), problem.kind)
+        self.owner, self.t, self.h, self.g = owner, t.tolist(), h.tolist(), g
+        self.scale = np.repeat(h, g)[:, None]
+        self.dim = problem.action.group.dim
+
+    def evaluate(self, s, y):
+        g, dim, spec, noises = self.g, self.dim, self.owner.spec, self.owner.noises
+        out = np.empty((len(y), dim))
+        for j, (tk, hk) in enumerate(zip(self.t, self.h)):
+            tj = tk + s * hk
+            try:
+                if self.owner.vectorized:
+                    xi = self._call(spec, tj, y[j * g:(j + 1) * g], noises, (g, dim))
+                    self.owner.nfev += g  # evaluations at one point each, as in a loop
+                    out[j * g:(j + 1) * g] = xi
+                    continue
+                for i in range(g):
+                    out[j * g + i] = self._call(spec, tj, y[j * g + i], noises[i], (dim,))
+                    self.owner.nfev += 1
+            except GeneratorError as err:
+                if self.owner.nfev == 0:  # no perturbed step has run: a mistake, not a failure
+                    raise self._mistake(err, y) from err
+                raise _BlockFailure(j, err) from err
+        return out * self.scale
+
+    def _mistake(self, err, y):
+        """The exception for a generator that fails on its first perturbed point(s)."""
+        if self.owner.vectorized:
+            how = (f"with vectorized=True linearize calls generator(t, y, ...) once per step "
+                   f"and stage with the {self.g} perturbed points, y of shape "
+                   f"{(self.g,) + y.shape[1:]}" + (f" and w of shape {(self.g, self.owner.spec.m)}"
+                                                   if self.owner.spec.m else "")
+                   + f", and needs {(self.g, self.dim)} back (pass vectorized=False for a "
+                   "generator of one point)")
+        else:
+            how = f"linearize calls it with one perturbed point of shape {y.shape[1:]}"
+        kind = ValueError if err.outcome is Outcome.GENERATOR_SHAPE else TypeError
+        return kind(f"{err} (its first call on a perturbed point): {how}")
+
+    def _call(self, spec, t, y, w, expected):
+        """The user's generator at one time, checked: its value as a float array."""
+        try:
+            if not spec.m:
+                xi = spec.generator(t, y) if spec.args is None else spec.generator(t, y, spec.args)
+            elif spec.args is None:
+                xi = spec.generator(t, y, w)
+            else:
+                xi = spec.generator(t, y, spec.args, w)
+            xi = np.asarray(xi, dtype=float)
+        except Exception as err:  # the user's code failed
+            raise GeneratorError(Outcome.GENERATOR_RAISED, who="generator", t=float(t),
+                                 error=f"{type(err).__name__}: {err}") from err
+        if xi.shape != expected:
+            raise GeneratorError(Outcome.GENERATOR_SHAPE, who="generator", t=float(t),
+                                 shape=xi.shape, group=self.group.name, expected=expected)
+        return xi
+
+    def f(self, s, y):
+        self.nfev += 1
+        return self.evaluate(s, y)
 
 
 def _linearize_jax(problem, spec, t, P0, S):

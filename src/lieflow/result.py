@@ -160,7 +160,11 @@ class Linearization(Ended):
     perturbation : {"right", "left"}
         ``"right"``: ``y = ybar exp(d)`` (left-invariant error ``ybar^{-1} y``);
         ``"left"``: ``y = exp(d) ybar`` (right-invariant error ``y ybar^{-1}``).
-    nfev, outcome, message, method, success, status :
+    nfev : int
+        Evaluations of the generator, each at one point: the nominal solve's, and on
+        NumPy the ``4 (dim + m)`` perturbed points of each stage of each step (batched or
+        not), on JAX one forward-mode lane per direction (``dim + m``) and stage.
+    outcome, message, method, success, status :
         As for :class:`Solution`.
     """
 
