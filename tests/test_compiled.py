@@ -690,6 +690,14 @@ def test_solve_under_a_jax_transformation_points_to_integrate():
         jax.jit(lambda w: lf.solve_second_order(lambda t, g, v: -v, np.eye(3), w, (0, 1),
                                                 h=0.1, group=lf.SO3, backend="jax").w)(
             jnp.ones(3))
+    # a generator that only closes over the tracer (the arguments are concrete): the same
+    with pytest.raises(TypeError, match=r"lf\.solve runs its own.*closes over.*lf\.integrate\("):
+        jax.grad(lambda a: lf.solve(lambda t, y: a * ex23_jax(t, y), example23.Y0, (0.0, 1.0),
+                                    h=0.1, action=action, backend="jax").y[-1, 0, 0])(1.0)
+    with pytest.raises(TypeError, match=r"lf\.integrate_second_order\(accel"):
+        jax.grad(lambda a: lf.solve_second_order(lambda t, g, v: -a * v, np.eye(3), np.ones(3),
+                                                 (0, 1), h=0.1, group=lf.SO3,
+                                                 backend="jax").w[-1, 0])(1.0)
     # the traceable form works, and agrees with the solver at the same steps
     grad = jax.grad(lambda a: lf.integrate(lambda t, y, a: a * ex23_jax(t, y), example23.Y0,
                                            0.0, 1.0, 10, action=action, args=a)[0, 0])(1.0)

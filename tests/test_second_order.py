@@ -399,3 +399,80 @@ def test_args_reach_accel(backend):
     with_args = lf.solve_second_order(accel, R0, np.zeros(1), (0.0, 1.0), args=-9.81, **kw)
     written = lf.solve_second_order(fixed, R0, np.zeros(1), (0.0, 1.0), **kw)
     np.testing.assert_array_equal(np.asarray(with_args.g), np.asarray(written.g))
+
+
+# -- what a new user gets wrong (a review as one) ---------------------------------------------
+
+def test_an_ensemble_accel_in_the_wrong_layout_is_refused():
+    # (dim, N) has the size of (N, dim): reshaped, it scrambled the trajectories silently
+    g0s = np.stack([np.eye(3)] * 5)
+    w0s = np.random.default_rng(0).normal(size=(5, 3))
+    with pytest.raises(ValueError, match=r"accel returned shape \(3, 5\).*velocity w of shape \(5, 3\)"):
+        lf.solve_second_order_ensemble(lambda t, g, w: np.stack([-w[..., 0], -w[..., 1], -w[..., 2]]),
+                                       g0s, w0s, (0, 1), h=0.1, group=lf.SO3)
+    ok = lf.solve_second_order_ensemble(lambda t, g, w: -w, g0s, w0s, (0, 1), h=0.1, group=lf.SO3)
+    one = lf.solve_second_order(lambda t, g, w: -w, g0s[2], w0s[2], (0, 1), h=0.1, group=lf.SO3)
+    np.testing.assert_array_equal(ok.w[:, 2], one.w)
+
+
+def test_the_ensemble_passes_on_every_option_of_solve_ensemble(tmp_path):
+    from lieflow.reducers import Moments
+    g0s = np.stack([lf.SO3.exp(np.array([0.1 * k, 0.2, -0.1])) for k in range(6)])
+    w0s = np.random.default_rng(1).normal(size=(6, 3))
+
+    def accel(t, g, w):
+        return -0.1 * w + 0.01 * g[..., 0, :]
+
+    kw = dict(h=0.1, group=lf.SO3)
+    base = lf.solve_second_order_ensemble(accel, g0s, w0s, (0, 1), **kw)
+    for opts in ({"workers": 1}, {"chunk_size": 2}, {"store": str(tmp_path)}, {"progress": False}):
+        other = lf.solve_second_order_ensemble(accel, g0s, w0s, (0, 1), **kw, **opts)
+        np.testing.assert_array_equal(other.g, base.g)  # bit for bit: chunks change nothing
+        np.testing.assert_array_equal(other.w, base.w)
+    # a reducer sees the states on TG; the bundle unpacks them
+    bundle = lf.TangentBundle(lf.SO3, "left", lf.second_order.DEFAULT_FORMULATION)
+    red = lf.solve_second_order_ensemble(
+        accel, g0s, w0s, (0, 1), **kw, chunk_size=4,
+        reduce=Moments(lambda t, y: bundle.unpack(y[-1])[1]))
+    assert red.g is None and red.w is None
+    np.testing.assert_allclose(red.reduced["mean"], base.w[-1].mean(axis=0), rtol=1e-14)
+
+
+def test_failures_name_accel_and_events_on_both_backends():
+    def accel(t, g, w):
+        return -w * (np.nan if t >= 0.55 else 1.0)
+
+    sol = lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), h=0.1, group=lf.SO3)
+    assert not sol.success and sol.message.startswith("step failed: accel returned NaN")
+    jax = pytest.importorskip("jax")
+    from lieflow import jax_runtime
+    jax_runtime.setup()
+    jnp = jax.numpy
+    sol_jax = lf.solve_second_order(lambda t, g, w: -w * jnp.where(t >= 0.55, jnp.nan, 1.0),
+                                    np.eye(3), np.ones(3), (0, 1), h=0.1, group=lf.SO3,
+                                    backend="jax")
+    assert sol_jax.message == sol.message and len(sol_jax.t) == len(sol.t) == 6
+    with pytest.raises(ValueError, match=r"accel returned shape \(3, 1\)"):
+        lf.solve_second_order(lambda t, g, w: -w[:, None], np.eye(3), np.ones(3), (0, 1), h=0.1,
+                              group=lf.SO3, backend="jax")
+
+
+def test_an_event_that_fails_mid_run_ends_the_solve_and_a_wrong_one_is_named():
+    def accel(t, g, w):
+        return -w
+
+    def late(t, g, w):
+        if t > 0.5:
+            raise RuntimeError("boom")
+        return w[0] - 5.0
+
+    kw = dict(h=0.1, group=lf.SO3)
+    sol = lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), events=late, **kw)
+    assert not sol.success and sol.status == -1 and len(sol.t) == 6
+    assert "event 0 (late) raised RuntimeError: boom at t = 0.6" in sol.message
+    with pytest.raises(TypeError, match=r"event\(t, g, w\) -> float"):
+        lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), events=lambda t, y: 1.0, **kw)
+    with pytest.raises(ValueError, match=r"returned shape \(3,\), not one number"):
+        lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), events=lambda t, g, w: w, **kw)
+    with pytest.raises(TypeError, match=r"event\(t, g, w\) -> float; got 3"):
+        lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), events=[3], **kw)

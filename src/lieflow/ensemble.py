@@ -154,7 +154,7 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     trajectories with the reason (never dropped silently). Reducers summarise the chunks
     that ran to ``t1``, without their lost trajectories.
     """
-    check_not_traced(y0s, t_span, h, args)
+    check_not_traced("lf.solve_ensemble", y0s, t_span, h, args)
     backend = resolve_backend(backend, y0s)
     if save not in ("all", "final"):
         raise ValueError(f"save must be 'all' or 'final'; got {save!r}")

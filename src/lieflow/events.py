@@ -12,6 +12,9 @@ from __future__ import annotations
 import numpy as np
 from scipy.optimize import brentq
 
+from .methods import GeneratorError
+from .outcomes import Outcome
+
 
 class EventTracker:
     """Watches a list of event functions along the accepted steps."""
@@ -21,7 +24,7 @@ class EventTracker:
             if not callable(ev):
                 raise TypeError(f"events must be callables event(t, y) -> float; got {ev!r}")
         self.events = events
-        self.values = [float(ev(t0, y0)) for ev in events]
+        self.values = [self._value(i, t0, y0, first=True) for i in range(len(events))]
         self.remaining = []
         for ev in events:
             terminal = getattr(ev, "terminal", False)
@@ -33,14 +36,14 @@ class EventTracker:
         """Record the events inside the step; return ``(t, y)`` of a terminal one, else None."""
         hits = []
         for i, ev in enumerate(self.events):
-            g_old, g_new = self.values[i], float(ev(t_new, y_new))
+            g_old, g_new = self.values[i], self._value(i, t_new, y_new)
             self.values[i] = g_new
             direction = getattr(ev, "direction", 0)
             # a zero at the step start was counted in the step that ended there
             up = g_old < 0 <= g_new
             down = g_old > 0 >= g_new
             if (up and direction >= 0) or (down and direction <= 0):
-                hits.append((self._locate(ev, piece), i))
+                hits.append((self._locate(i, piece), i))
         forward = piece.t_new >= piece.t_old
         for t_event, i in sorted(hits, reverse=not forward):
             y_event = piece(t_event)
@@ -52,11 +55,34 @@ class EventTracker:
                     return t_event, y_event
         return None
 
-    @staticmethod
-    def _locate(ev, piece):
+    def _value(self, i, t, y, first=False) -> float:
+        """Event ``i`` at ``(t, y)`` as a float. Its first call (at ``t0``) raising, or not
+        returning one number, is a mistake in the event (a ``TypeError``/``ValueError``
+        that says how it is called); later, a :class:`~lieflow.methods.GeneratorError` of
+        outcome ``EVENT_FAILED``, which ends the solve with ``success=False``."""
+        ev = self.events[i]
+        try:
+            value = np.asarray(ev(t, y), dtype=float)
+            problem = None if value.size == 1 else f"returned shape {value.shape}, not one number"
+        except Exception as err:  # the user's code failed
+            value, problem = None, f"raised {type(err).__name__}: {err}"
+            if first:
+                call = getattr(ev, "call", "event(t, y)")
+                raise TypeError(f"event {i} ({_name(ev)}) {problem} at t = {float(t)!r} (its first "
+                                f"call): lieflow calls {call} -> float, as "
+                                "scipy.integrate.solve_ivp calls its events") from err
+        if problem is not None:
+            if first:
+                raise ValueError(f"event {i} ({_name(ev)}) {problem} at t = {float(t)!r}: an event "
+                                 "returns one float, whose sign changes mark the event")
+            raise GeneratorError(Outcome.EVENT_FAILED, index=i, name=_name(ev), problem=problem,
+                                 t=float(t))
+        return float(value.reshape(()))
+
+    def _locate(self, i, piece):
         def g(theta):
             t = piece.t_old + theta * (piece.t_new - piece.t_old)
-            return float(ev(t, piece(t)))
+            return self._value(i, t, piece(t))
 
         theta = brentq(g, 0.0, 1.0, xtol=4 * np.finfo(float).eps, rtol=4 * np.finfo(float).eps)
         return piece.t_old + theta * (piece.t_new - piece.t_old)
@@ -64,3 +90,8 @@ class EventTracker:
     def results(self):
         return ([np.array(t) for t in self.found_t],
                 [np.array(y) if y else np.empty((0,)) for y in self.found_y])
+
+
+def _name(ev) -> str:
+    """An event's name for messages: its ``__name__``, else its ``repr``."""
+    return getattr(ev, "__name__", None) or repr(ev)

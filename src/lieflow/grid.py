@@ -12,8 +12,11 @@ from .validation import check_count, check_step
 def step_times(t0: float, t1: float, h: float) -> np.ndarray:
     """Grid from ``t0`` to ``t1`` with spacing ``h`` (direction from the span); the last
     step is shortened to land exactly on ``t1``. A last step within 1e-9 h of a full
-    one is merged, so ``10 / 0.1`` gives 100 steps, not 100 and a sliver."""
-    n = max(1, math.ceil(abs(t1 - t0) / h - 1e-9))
+    one, or within the rounding of ``t1 - t0`` (a few spacings of floats at ``t0`` and
+    ``t1``: ``t0 = 1e6`` rounds the span by 1e-10), is merged, so ``10 / 0.1`` gives 100
+    steps, not 100 and a sliver, and ``(1e6, 1e6 + 0.011)`` at ``h = 0.001`` gives 11."""
+    rounding = 2.0 * float(np.spacing(max(abs(t0), abs(t1))))
+    n = max(1, math.ceil((abs(t1 - t0) - rounding) / h - 1e-9))
     direction = 1.0 if t1 >= t0 else -1.0
     t = t0 + direction * h * np.arange(n + 1)
     t[-1] = t1

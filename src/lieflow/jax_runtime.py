@@ -55,7 +55,7 @@ import numpy as np
 from .actions import Action
 from .groups import coefficients
 from .methods import System
-from .validation import traced
+from .validation import traced, traced_call_error
 
 _modules = []
 
@@ -250,11 +250,19 @@ class CachedCompile:
         self.thresholds = _thresholds()
 
     def __call__(self, *args, **kwargs):
-        if not (_cache["scoped"] and self.thresholds):
-            return self.jitted(*args, **kwargs)
-        min_time, min_size = self.thresholds
-        with min_time(0.0), min_size(-1):  # -1: no minimum, and JAX may not override it
-            return self.jitted(*args, **kwargs)
+        try:
+            if not (_cache["scoped"] and self.thresholds):
+                return self.jitted(*args, **kwargs)
+            min_time, min_size = self.thresholds
+            with min_time(0.0), min_size(-1):  # -1: no minimum, and JAX may not override it
+                return self.jitted(*args, **kwargs)
+        except ValueError as err:
+            # a solver's loop (compiled with compiler options) traced inside the user's jit,
+            # grad or vmap through a generator that closes over their tracers: the
+            # arguments, checked before, are concrete, and JAX speaks of compiler options
+            if "compiler_options" in str(err) and "top-level" in str(err):
+                raise traced_call_error() from None
+            raise
 
     def __getattr__(self, name):
         if name == "jitted":  # not yet set (e.g. while unpickling): no recursion

@@ -68,6 +68,7 @@ from ._backend import assemble, components, namespace
 from .actions import RightAction
 from .compiled import integrate
 from .groups import SE23, SO3
+from .groups.base import default_tol
 from .groups import coefficients as coef
 from .groups.so3 import columns, cross, dot_components
 from .methods import System
@@ -359,6 +360,9 @@ class Strapdown:
         xp = namespace(t, y, w)
         gyro, accel = self.inputs(t)
         w = xp.asarray(w)
+        if w.shape[-1:] != (6,):  # static under JAX too
+            raise ValueError(f"the noise input w must have shape (6,) or (..., 6), (gyro noise, "
+                             f"accel noise), so lf.linearize needs noise_dim=6; got shape {w.shape}")
         return navigation_generator(y, gyro + w[..., :3], accel + w[..., 3:],
                                     xp.asarray(self.gravity))
 
@@ -377,7 +381,7 @@ class Strapdown:
         return Interval(dt, self.gyro[:-1], gyro_rate, self.accel[:-1], accel_rate, self.gravity)
 
     def dead_reckon(self, y0, method="rkmk4", substeps=1, interpolation="linear",
-                    backend=None) -> Trajectory:
+                    backend=None, check=True, tol=None) -> Trajectory:
         """Integrate the navigation equations through the samples from ``y0`` at ``t[0]``.
 
         Each sample interval is integrated by ``substeps`` equal steps of ``method``
@@ -398,6 +402,8 @@ class Strapdown:
             ``"jax"``: one compiled ``lax.scan`` over the intervals (extra
             ``lieflow[jax]``; float64 needs JAX's x64, :mod:`lieflow.jax_runtime`);
             None: JAX when ``y0`` is a JAX array.
+        check, tol : bool, float
+            Verify that ``y0`` lies on SE_2(3) to ``tol`` (as :func:`lieflow.solve`).
 
         Returns
         -------
@@ -406,7 +412,7 @@ class Strapdown:
         """
         backend = resolve_backend(backend, y0)
         substeps = check_count(substeps, "substeps")
-        y0 = check_pose(y0)
+        y0 = check_pose(y0, check, tol)
         action, method, coords = bind(self.action, method, "exp")
         intervals = self.intervals(interpolation)
         if backend == "jax":
@@ -425,12 +431,12 @@ class Strapdown:
             ys.append(y)
         return Trajectory(self.t.copy(), np.stack(ys))
 
-    def exact_zoh(self, y0, backend=None) -> Trajectory:
+    def exact_zoh(self, y0, backend=None, check=True, tol=None) -> Trajectory:
         """The exact zero-order-hold dead reckoning (the preintegration step; module
         docstring): :func:`zoh_increments` of all intervals, chained by
         :func:`compose_increments`. Parameters and result as :meth:`dead_reckon`."""
         backend = resolve_backend(backend, y0)
-        y0 = check_pose(y0)
+        y0 = check_pose(y0, check, tol)
         dt = np.diff(self.t)
         args = (y0, self.gyro[:-1], self.accel[:-1], dt, self.gravity)
         if backend == "jax":
@@ -475,11 +481,15 @@ def check_interpolation(interpolation):
     return interpolation
 
 
-def check_pose(y0):
-    """``y0`` as a float ``(5, 5)`` NumPy array in SE_2(3), else a ``ValueError``."""
+def check_pose(y0, check=True, tol=None):
+    """``y0`` as a float ``(5, 5)`` NumPy array, else a ``ValueError``; with ``check``, in
+    SE_2(3) to ``tol`` (default: as :meth:`lieflow.groups.base.LieGroup.check` for ``y0``'s
+    own float type, so a float32 pose gets float32's tolerance, as in :func:`lieflow.solve`)."""
+    tol = default_tol(y0) if tol is None else tol
     y0 = np.array(y0, dtype=float)
     if y0.shape != (5, 5):
         raise ValueError(f"y0 must be one extended pose of shape (5, 5) "
                          f"([[R, v, p], [0, 1, 0], [0, 0, 1]]); got shape {y0.shape}")
-    SE23.check(y0)
+    if check:
+        SE23.check(y0, tol)
     return y0

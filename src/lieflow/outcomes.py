@@ -30,6 +30,7 @@ class Outcome(enum.IntEnum):
     STATE_NONFINITE = 9
     TRAJECTORIES_NONFINITE = 10
     SOLVER_FAILED = 11
+    EVENT_FAILED = 12
 
     @property
     def status(self) -> int:
@@ -75,4 +76,6 @@ _TEMPLATES = {
     Outcome.TRAJECTORIES_NONFINITE: ("{count} of {n} trajectories (first: index {index}) became "
                                      "NaN or inf {when}"),
     Outcome.SOLVER_FAILED: "{reason}",
+    Outcome.EVENT_FAILED: ("event {index} ({name}) {problem} at t = {t!r}; the steps before "
+                           "it are kept"),
 }

@@ -125,5 +125,7 @@ def locate_nonfinite(method, system: System, t, y, h) -> StepFailure:
     finally:
         system.nfev += replay.nfev
     if found:
-        return StepFailure(Outcome.GENERATOR_NONFINITE, who="generator", t=found[0])
+        # the user's own function by its name: a second-order system's is accel
+        who = getattr(system.generator, "who", "generator")
+        return StepFailure(Outcome.GENERATOR_NONFINITE, who=who, t=found[0])
     return StepFailure(Outcome.STATE_NONFINITE, t=float(t), t_end=float(t + h))

@@ -84,7 +84,8 @@ from .methods import GeneratorError
 from .outcomes import Outcome
 from .result import EnsembleSolution, Solution
 from .solve import solve
-from .validation import check_callable, check_not_traced, event_list, resolve_backend
+from .validation import (TracedCallError, check_callable, check_not_traced, event_list,
+                         resolve_backend, traced_call_error)
 
 FORMULATIONS = ("semidirect", "direct")
 #: The formulation of :func:`solve_second_order` and :class:`TangentBundle` when none is
@@ -97,7 +98,8 @@ SOLVE_OPTIONS = frozenset({"rtol", "atol", "first_step", "max_step", "max_steps"
 #: Options of :func:`lieflow.solve_ensemble` that :func:`solve_second_order_ensemble`
 #: passes on as they are.
 ENSEMBLE_OPTIONS = frozenset({"n_steps", "save", "args_axis", "tol", "unroll", "devices",
-                              "block"})
+                              "block", "workers", "chunk_size", "client", "store", "progress",
+                              "retries", "reduce"})
 
 
 @dataclass(frozen=True, kw_only=True, repr=False)
@@ -240,7 +242,8 @@ class TangentBundle:
             if a.shape != (dim,):
                 if a.size != dim or a.ndim > 1:
                     raise GeneratorError(Outcome.GENERATOR_SHAPE, who="accel", t=float(t),
-                                         shape=a.shape, group=self.G.name, expected=(dim,))
+                                         shape=a.shape, group=self.G.name, expected=(dim,),
+                                         g_shape=g.shape, w_shape=w.shape)
                 a = a.reshape(dim)
             if not all(map(math.isfinite, a.tolist())):  # a (dim,): floats (1.8 us -> 0.5)
                 raise GeneratorError(Outcome.GENERATOR_NONFINITE, who="accel", t=float(t))
@@ -265,6 +268,8 @@ class TangentBundle:
         def packed(t, y):
             return ev(t, *self.unpack(y))
 
+        packed.__name__ = getattr(ev, "__name__", repr(ev))
+        packed.call = "event(t, g, w)"  # how messages say it is called
         packed.terminal = getattr(ev, "terminal", False)
         packed.direction = getattr(ev, "direction", 0)
         return packed
@@ -280,15 +285,27 @@ class _TraceableGenerator:
 
     bundle: TangentBundle
     accel: object
+    #: the user's function, as failures name it
+    who = "accel"
 
     def __call__(self, t, y, *args):
         # args: lf.integrate's parameters, passed on as accel(t, g, w, args)
         G = self.bundle.G
         g, w = self.bundle.unpack(y)
         a = namespace(y).asarray(self.accel(t, g, w, *args))
-        if a.size != w.size:  # w is (dim,), or (N, dim) for a NumPy ensemble's batch
-            raise ValueError(f"accel returned shape {a.shape}; {G.name} needs velocities of "
-                             f"shape {w.shape}")
+        # w is (dim,), or (N, dim) for a NumPy ensemble's batch: the same shape back (one
+        # trajectory may also give dim numbers in one axis, as on the NumPy path, and with
+        # dim = 1 any layout of the N numbers is unambiguous); a batch in another layout of
+        # the same size, e.g. (dim, N), is refused, not reshaped into scrambled values
+        if a.shape != w.shape and not (a.size == w.size and (
+                (w.ndim == 1 and a.ndim <= 1) or w.shape[-1] == 1)):
+            if namespace(y) is np:  # a NumPy ensemble's batch: the solve names the mistake
+                raise GeneratorError(Outcome.GENERATOR_SHAPE, who="accel", t=float(t),
+                                     shape=a.shape, group=G.name, expected=w.shape,
+                                     g_shape=g.shape, w_shape=w.shape)
+            raise ValueError(f"accel returned shape {a.shape} for g of shape {g.shape} and w "
+                             f"of shape {w.shape}; {G.name} needs accelerations of shape "
+                             f"{w.shape}")
         return self.bundle.join(w, a.reshape(w.shape))
 
 
@@ -421,16 +438,19 @@ def solve_second_order(accel, g0, w0, t_span, h=None, group=None, method="rkmk4"
     if unknown:
         raise TypeError(f"solve_second_order got unexpected options {unknown}; it passes on "
                         f"{sorted(SOLVE_OPTIONS | {'dense_output', 'events'})} to lieflow.solve")
-    check_not_traced(g0, w0, t_span, h)
+    check_not_traced("lf.solve_second_order", g0, w0, t_span, h, options.get("args"))
     backend = resolve_backend(backend, g0, w0)
     bundle = tangent_bundle(group, trivialisation(rates, side), formulation)
     generator = bundle.traceable_generator(accel) if backend == "jax" else bundle.generator(accel)
     g0, w0 = _initial_state(group, g0, w0, check, tol)
-    events = [bundle.event(ev) for ev in event_list(events)] or None
+    events = [bundle.event(ev) for ev in event_list(events, "event(t, g, w) -> float")] or None
     # g0 was checked above; the packed state is on TG by construction
-    sol = solve(generator, bundle.pack(g0, w0), t_span, h=h, method=method,
-                action=bundle.action, coordinates=coordinates, check=False,
-                dense_output=dense_output, events=events, backend=backend, **options)
+    try:
+        sol = solve(generator, bundle.pack(g0, w0), t_span, h=h, method=method,
+                    action=bundle.action, coordinates=coordinates, check=False,
+                    dense_output=dense_output, events=events, backend=backend, **options)
+    except TracedCallError:  # accel closes over a tracer: name this solver's traceable form
+        raise traced_call_error("lf.solve_second_order") from None
     return SecondOrderSolution.from_solution(sol, *bundle.unpack_result(sol.y), formulation,
                                              bundle.unpack)
 
@@ -537,12 +557,16 @@ def solve_second_order_ensemble(accel, g0s, w0s, t_span, h=None, group=None, met
     **options
         Passed to :func:`lieflow.solve_ensemble` (names in :data:`ENSEMBLE_OPTIONS`):
         ``n_steps`` instead of ``h``, ``save``, ``args_axis``, ``tol``, ``unroll``,
-        ``devices``, ``block``.
+        ``devices``, ``block``, ``workers``, ``chunk_size``, ``client``, ``store``,
+        ``progress``, ``retries`` and ``reduce``. A reducer sees each chunk's states on
+        ``TG`` (``sol.y``); ``lf.TangentBundle(group, side, formulation).unpack(sol.y)``
+        gives its ``(g, w)``.
 
     Returns
     -------
     SecondOrderEnsembleSolution
-        ``g`` ``(K, N, *G.point_shape)``, ``w`` ``(K, N, dim)``, time first.
+        ``g`` ``(K, N, *G.point_shape)``, ``w`` ``(K, N, dim)``, time first (None with
+        ``reduce``, whose result is ``reduced``).
     """
     if group is None:
         raise ValueError("give the configuration group, e.g. group=lf.SO3 or group=lf.SE3")
@@ -551,7 +575,7 @@ def solve_second_order_ensemble(accel, g0s, w0s, t_span, h=None, group=None, met
     if unknown:
         raise TypeError(f"solve_second_order_ensemble got unexpected options {unknown}; it "
                         f"passes on {sorted(ENSEMBLE_OPTIONS)} to lieflow.solve_ensemble")
-    check_not_traced(g0s, w0s, t_span, h, args)
+    check_not_traced("lf.solve_second_order_ensemble", g0s, w0s, t_span, h, args)
     bundle = tangent_bundle(group, trivialisation(rates, side), formulation)
     g0s, w0s = np.array(g0s, dtype=float), np.array(w0s, dtype=float)
     if (g0s.shape[1:] != group.point_shape or w0s.shape[1:] != (group.dim,)
@@ -563,10 +587,13 @@ def solve_second_order_ensemble(accel, g0s, w0s, t_span, h=None, group=None, met
         raise ValueError("g0s and w0s must be finite; they contain NaN or inf")
     if check:
         group.check(g0s, options.get("tol"))
-    ens = solve_ensemble(bundle.traceable_generator(accel), bundle.pack(g0s, w0s), t_span, h=h,
-                         method=method, action=bundle.action, coordinates=coordinates,
-                         args=args, backend=backend, check=False, **options)
-    g, w = bundle.unpack_result(ens.y)
+    try:
+        ens = solve_ensemble(bundle.traceable_generator(accel), bundle.pack(g0s, w0s), t_span,
+                             h=h, method=method, action=bundle.action, coordinates=coordinates,
+                             args=args, backend=backend, check=False, **options)
+    except TracedCallError:  # accel closes over a tracer: name this solver's traceable form
+        raise traced_call_error("lf.solve_second_order_ensemble") from None
+    g, w = (None, None) if ens.y is None else bundle.unpack_result(ens.y)
     base = {f.name: getattr(ens, f.name) for f in fields(EnsembleSolution)}
     return SecondOrderEnsembleSolution(**base, g=g, w=w, formulation=formulation)
 

@@ -100,7 +100,7 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
         ``success`` is False, ``message`` names the time and the cause, and every
         accepted step before it is kept.
     """
-    check_not_traced(y0, t_span, h, args)
+    check_not_traced("lf.solve", y0, t_span, h, args)
     problem = define(generator, y0, t_span, h, method, action, coordinates, check, tol, rtol,
                      atol, first_step, max_step, max_steps, dense_output, t_eval, events, args)
     if resolve_backend(backend, y0) == "jax":

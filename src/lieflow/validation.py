@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import sys
+import threading
 
 import numpy as np
 
@@ -20,17 +21,47 @@ from .actions import Action, as_action
 BACKENDS = ("numpy", "jax")
 
 
-def check_not_traced(*values):
-    """A ``TypeError`` pointing to :func:`lieflow.integrate` when any of ``values`` (or a
-    leaf of a pytree among them) is a JAX tracer: the solvers run their own compiled loops
-    and return results on the host, so ``jax.jit``, ``jax.grad`` and ``jax.vmap`` cannot
-    trace them (JAX's own error would speak of compiler options)."""
+#: Where each solver that runs its own compiled loop points a user who traces it.
+TRACEABLE = {
+    "lf.solve": "lf.integrate(generator, y0, t0, t1, n_steps, method=..., action=..., "
+                "args=...), which returns the final state",
+    "lf.solve_ensemble": "jax.vmap over lf.integrate(generator, y0, t0, t1, n_steps, ...), "
+                         "which returns one trajectory's final state",
+    "lf.solve_second_order": "lf.integrate_second_order(accel, g0, w0, t0, t1, n_steps, "
+                             "group=..., method=...), which returns the final (g, w)",
+    "lf.linearize": "jax.jacfwd of lf.integrate(generator, y0, t0, t1, n_steps, ...) for the "
+                    "derivative of a final state",
+}
+TRACEABLE["lf.solve_second_order_ensemble"] = ("jax.vmap over "
+                                               + TRACEABLE["lf.solve_second_order"])
+
+
+_CALLER = threading.local()  # .who: the solver whose arguments were checked last
+
+
+class TracedCallError(TypeError):
+    """A solver called inside the user's ``jax.jit``, ``jax.grad`` or ``jax.vmap``."""
+
+
+def traced_call_error(who=None) -> TracedCallError:
+    """The ``TypeError`` for solver ``who`` (a key of :data:`TRACEABLE`; None: the solver
+    that last called :func:`check_not_traced` in this thread) called inside the user's
+    ``jax.jit``, ``jax.grad`` or ``jax.vmap``."""
+    who = who or getattr(_CALLER, "who", "lf.solve")
+    return TracedCallError(f"{who} runs its own compiled loop and returns its results on the host, so "
+                     f"it cannot be called inside jax.jit, jax.grad or jax.vmap (nor with a "
+                     f"generator that closes over their traced values): for a traceable, "
+                     f"differentiable solve use {TRACEABLE[who]}")
+
+
+def check_not_traced(who, *values):
+    """:func:`traced_call_error` when any of ``values`` (or a leaf of a pytree among them) is
+    a JAX tracer (JAX's own error would speak of compiler options). A generator that only
+    closes over a tracer is caught where the compiled loop is called
+    (:class:`lieflow.jax_runtime.CachedCompile`)."""
+    _CALLER.who = who
     if traced(*values):
-        raise TypeError(
-                "lf.solve, lf.solve_second_order and lf.solve_ensemble run their own compiled "
-                "loops and cannot be called inside jax.jit, jax.grad or jax.vmap: for a "
-                "traceable, differentiable solve use lf.integrate(generator, y0, t0, t1, "
-                "n_steps, method=..., action=..., args=...), which returns the final state")
+        raise traced_call_error(who)
 
 
 def traced(*values) -> bool:
@@ -128,11 +159,12 @@ def check_t_eval(t_eval, t0: float, t1: float):
     return t_eval
 
 
-def event_list(events) -> list:
-    """``events`` (None, one callable, or a list) as a list of callables."""
+def event_list(events, signature="event(t, y) -> float") -> list:
+    """``events`` (None, one callable, or a list) as a list of callables (each callable as
+    ``signature``, which an error names)."""
     if events is None:
         return []
     events = list(events) if isinstance(events, (list, tuple)) else [events]
     for ev in events:
-        check_callable(ev, "events", "event(t, y) -> float")
+        check_callable(ev, "events", signature)
     return events

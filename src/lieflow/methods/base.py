@@ -67,14 +67,19 @@ class GeneratorError(RuntimeError):
         self.outcome, self.facts = outcome, facts
         super().__init__(outcome.describe(**facts))
 
-    def as_mistake(self, point_shape) -> Exception:
+    def as_mistake(self, point_shape, call=None) -> Exception:
         """The exception for this failure at the generator's first call: a ``TypeError``
-        (it raised) or ``ValueError`` (wrong shape) that says how lieflow calls it."""
+        (it raised) or ``ValueError`` (wrong shape) that says how lieflow calls it
+        (``call``, when the caller knows it better, e.g. with a noise input)."""
         who = self.facts.get("who", "generator")
-        call = "accel(t, g, w)" if who == "accel" else "generator(t, y)"
+        if "w_shape" in self.facts:  # a second-order system's accel: its own arguments
+            arguments = (f"the configuration g of shape {self.facts['g_shape']} and the "
+                         f"velocity w of shape {self.facts['w_shape']}")
+        else:
+            arguments = f"the point of shape {tuple(point_shape)}"
+        call = call or ("accel(t, g, w)" if who == "accel" else "generator(t, y)")
         text = (f"{self} (its first call): lieflow calls {call} with the time first, as "
-                f"scipy.integrate.solve_ivp calls fun(t, y), and the point of shape "
-                f"{tuple(point_shape)}")
+                f"scipy.integrate.solve_ivp calls fun(t, y), and {arguments}")
         if self.outcome is Outcome.GENERATOR_SHAPE:
             expected = self.facts.get("expected", ())
             if len(expected) > 1:  # a batch: the NumPy ensemble passes all points at once
@@ -115,6 +120,8 @@ class System:
         self.xi_shape = tuple(batch_shape) + (self.group.dim,)
         self.kind = kind
         self.nfev = 0
+        #: how a mistake at the first call says the generator is called (None: the usual)
+        self.call = None
         # the kernels of a stage, resolved here for the action, the coordinate map and the
         # point kind, not at every call (Example 23, rkmk87: three layers of dispatch were
         # 0.4 us of the 5.6 us of a move, 0.7 of the 3.3 us of a dexpinv)
@@ -145,19 +152,19 @@ class System:
                 xi = np.asarray(xi, dtype=float)
         except GeneratorError as err:  # already names the time and the cause (a wrapped accel)
             if self.nfev == 1:
-                raise err.as_mistake(np.shape(y)) from err
+                raise err.as_mistake(np.shape(y), self.call) from err
             raise
         except Exception as err:  # the user's code failed
             failure = GeneratorError(Outcome.GENERATOR_RAISED, who="generator", t=float(t),
                                      error=f"{type(err).__name__}: {err}")
-            raise (failure.as_mistake(np.shape(y)) if self.nfev == 1 else failure) from err
+            raise (failure.as_mistake(np.shape(y), self.call) if self.nfev == 1 else failure) from err
         if xi.shape != self.xi_shape:
             if xi.size == np.prod(self.xi_shape, dtype=int) and xi.ndim <= 1:
                 return xi.reshape(self.xi_shape)
             failure = GeneratorError(Outcome.GENERATOR_SHAPE, who="generator", t=float(t),
                                      shape=xi.shape, group=self.group.name, expected=self.xi_shape)
             if self.nfev == 1:
-                raise failure.as_mistake(np.shape(y))
+                raise failure.as_mistake(np.shape(y), self.call)
             raise failure
         return xi
 
