@@ -196,6 +196,9 @@ def test_methods_lists_every_method(capsys):
     ["methods", "--all"],
     ["frobnicate"],
     [],
+    # a figure that cannot be written is named before anything is computed
+    ["simulate", "imu", "--plot", "/nonexistent-folder/x.png"],
+    ["simulate", "pendulum", "--plot", "run.json"],
 ])
 def test_bad_options_give_one_line_and_status_2(argv, capsys):
     with pytest.raises(SystemExit) as exc:

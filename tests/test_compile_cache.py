@@ -72,8 +72,15 @@ def test_second_process_hits_the_default_cache_with_the_same_numbers(tmp_path):
     assert first["hits"] == 0
     assert {"jit_run", "jit_start", "jit_advance"} <= {name.split("-")[0] for name in written}
     second = run(tmp_path, env)
-    # the second process read them instead of compiling, and wrote nothing new
-    assert second["hits"] >= 3 and files(cache) == written
+    # the second process read them instead of compiling, and wrote none of them again (JAX
+    # itself may write a small helper, e.g. jit_unstack, whose compile passed its one-second
+    # threshold on a busy machine in one process and not in the other)
+    solvers = {"jit_run", "jit_start", "jit_advance"}
+
+    def of_solvers(names):
+        return [name for name in names if name.split("-")[0] in solvers]
+
+    assert second["hits"] >= 3 and of_solvers(files(cache)) == of_solvers(written)
     assert second["y"] == first["y"]  # bit for bit: the same executables ran
 
 

@@ -152,6 +152,20 @@ def test_hat_vee(case, regime):
 
 
 @CASES
+def test_arguments_of_the_wrong_shape_are_named(case):
+    # one algebra axis too many or too few, or a point of another size: a ValueError that
+    # names the shape wanted, not an error from inside the kernel or a quiet wrong answer
+    G = case.group
+    for u in (np.zeros(G.dim + 1), np.zeros((2, G.dim + 1)), np.zeros(max(G.dim - 1, 0) or 2)):
+        for kernel in (G.exp, G.hat):
+            with pytest.raises(ValueError, match=rf"takes algebra vectors of shape \(\.\.\., {G.dim}\)"):
+                kernel(u)
+    wrong = tuple(k + 1 for k in G.point_shape)
+    with pytest.raises(ValueError, match=r"takes elements of shape"):
+        G.log(np.zeros(wrong))
+
+
+@CASES
 @ALL_REGIMES
 def test_exp_matches_expm(case, regime):
     G = case.group

@@ -57,6 +57,26 @@ def _positive(text: str) -> float:
     return value
 
 
+def _figure_file(text: str) -> str:
+    """argparse type: a file a figure can be written to (its folder exists; its suffix, if
+    any, one of matplotlib's formats), checked before anything is computed."""
+    path = Path(text)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"the folder {str(folder)!r} of {text!r} does not exist "
+                                         "(create it first)")
+    if path.suffix:
+        try:
+            from matplotlib.backend_bases import FigureCanvasBase
+        except ImportError:  # no matplotlib: main names the extra before anything runs
+            return text
+        formats = FigureCanvasBase.get_supported_filetypes()
+        if path.suffix[1:].lower() not in formats:
+            raise argparse.ArgumentTypeError(f"{text!r}: matplotlib writes no {path.suffix!r} "
+                                             f"files; use one of {', '.join(sorted(formats))}")
+    return text
+
+
 def _cell(value) -> str:
     """A :func:`lieflow.methods` entry as table text."""
     if isinstance(value, bool):
@@ -161,8 +181,10 @@ def _add_simulate(sub, method_names) -> None:
     p.add_argument("--t1", type=_positive, metavar="T", help="final time (start at t = 0)")
     p.add_argument("--method", choices=method_names, metavar="M",
                    help=f"integrator, one of: {', '.join(method_names)}")
-    p.add_argument("--h", type=_positive, metavar="H", help="fixed step size")
-    p.add_argument("--plot", metavar="FILE", help="write a figure of the run (e.g. run.png)")
+    p.add_argument("--h", type=_positive, metavar="H",
+                   help="fixed step size (imu: the IMU's sample interval, one step per sample)")
+    p.add_argument("--plot", type=_figure_file, metavar="FILE",
+                   help="write a figure of the run (e.g. run.png)")
     p.add_argument("--monte-carlo", type=int, metavar="N",
                    help=f"a dispersion study of N flights with sampled errors ({', '.join(MONTE_CARLO)})"
                    ": figure, CSV and JSON in --out")

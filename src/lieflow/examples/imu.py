@@ -366,7 +366,10 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0, help="the noise's seed")
     parser.add_argument("--monte-carlo", type=int, default=0, metavar="N",
                         help="propagate the noise's covariance against N noisy runs")
-    simulate(**vars(parser.parse_args(argv)))
+    try:
+        simulate(**vars(parser.parse_args(argv)))
+    except ValueError as err:  # a bad option's value, as lieflow simulate reports it
+        parser.exit(2, f"{parser.prog}: error: {err}\n")
 
 
 if __name__ == "__main__":

@@ -67,6 +67,25 @@ def default_tol(x) -> float:
 
 
 
+def _shape_checked(kernel, name, kind):
+    """``kernel`` (a group's ``exp``, ``hat`` or ``log``) refusing an argument whose trailing
+    axes are not one algebra vector (``kind="vector"``: ``(dim,)``) or one element
+    (``"point"``: ``point_shape``), with a ``ValueError`` that names both shapes (else the
+    components of a wrong shape fail somewhere inside, or give a wrong result quietly)."""
+
+    @functools.wraps(kernel)
+    def checked(self, x):
+        shape = np.shape(x)
+        want = (self.dim,) if kind == "vector" else self.point_shape
+        if shape[len(shape) - len(want):] != want:
+            what = "algebra vectors" if kind == "vector" else "elements"
+            raise ValueError(f"{self.name}.{name} takes {what} of shape (..., "
+                             f"{', '.join(map(str, want))}); got shape {shape}")
+        return kernel(self, x)
+
+    return checked
+
+
 class LieGroup:
     """A matrix Lie group: required data and the API derived from it.
 
@@ -96,6 +115,13 @@ class LieGroup:
     #: True when every kernel runs on ``jax.numpy`` too (the compiled path); False for
     #: the groups built on SciPy's ``expm``/``logm`` (:class:`~lieflow.groups.matrix.MatrixGroup`)
     traceable: bool = True
+
+    def __init_subclass__(cls, **kwargs):
+        super().__init_subclass__(**kwargs)
+        # the shape of the argument of the public maps, checked once for every group
+        for name, kind in (("exp", "vector"), ("hat", "vector"), ("log", "point")):
+            if name in cls.__dict__:
+                setattr(cls, name, _shape_checked(cls.__dict__[name], name, kind))
 
     # --- required -------------------------------------------------------------
     def hat(self, v):
