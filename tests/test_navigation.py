@@ -350,3 +350,15 @@ def test_bad_dead_reckoning_options_say_what_is_wrong():
     sol = lf.solve(imu.generator, Y0, (0.0, 3.0), h=0.25, action=imu.action)
     assert not sol.success and "lies outside the samples' times" in sol.message
     assert sol.t[-1] == pytest.approx(2.0)
+
+
+def test_element_broadcasts_its_parts_and_names_wrong_shapes():
+    R = lf.SO3.exp(np.array([0.1, -0.2, 0.3]))
+    v = np.arange(12.0).reshape(4, 3)
+    g = lf.SE23.element(R, v, np.ones(3))
+    assert g.shape == (4, 5, 5)
+    np.testing.assert_array_equal(g[2, :3, :3], R)
+    np.testing.assert_array_equal(g[2, :3, 3], v[2])
+    np.testing.assert_array_equal(g[:, :3, 4], np.ones((4, 3)))
+    with pytest.raises(ValueError, match=r"takes R \(\.\.\., 3, 3\), v \(\.\.\., 3\)"):
+        lf.SE23.element(R, np.zeros(4), np.zeros(3))

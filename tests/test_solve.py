@@ -290,7 +290,7 @@ def test_every_failure_has_a_message_with_the_time():
 
     facts = dict(t=0.25, t_end=0.5, h=1e-17, max_steps=7, who="generator", error="E: x",
                  shape=(4,), group="SO(3)", expected=(3,), count=1, n=2, index=0,
-                 when="at t = 0.25", reason="t = 0.25")
+                 when="at t = 0.25", reason="t = 0.25", name="ev", problem="raised E: x")
     for outcome in Outcome:
         if outcome is Outcome.RUNNING:
             continue

@@ -147,8 +147,10 @@ def linearize(generator, y0, t_span, h=None, n_steps=None, method="rkmk4", actio
         Keep ``Phi`` and ``P`` at every step (``(K, dim, dim)``), or only at ``t0`` and the
         end (for long runs: an hour at 200 Hz is 720 000 matrices).
     vectorized : bool
-        NumPy: the generator accepts batches (see ``generator``), so the ``4 (dim + m)``
-        perturbed steps of the difference stencil run as one batched step.
+        NumPy: the generator accepts batches (see ``generator``): it is called once per
+        step and stage with the ``4 (dim + m)`` perturbed points of the difference stencil
+        (at one time, a float), not once per point. Either way the perturbed steps of many
+        steps run as one batched step of the method (module docstring).
     fd_step : float
         NumPy: the stencil's step ``e`` in the tangent coordinates and the noise input.
     check, tol :

@@ -109,6 +109,13 @@ class _SE23(LieGroup):
         """The element(s) ``[[R, v, p], [0, 1, 0], [0, 0, 1]]`` (..., 5, 5) of attitude(s)
         ``R`` (..., 3, 3), velocity ``v`` and position ``p`` (..., 3); NumPy or JAX."""
         xp = namespace(R, v, p)
+        R, v, p = (asarray(x, xp) for x in (R, v, p))
+        if R.shape[-2:] != (3, 3) or v.shape[-1:] != (3,) or p.shape[-1:] != (3,):
+            raise ValueError(f"SE_2(3).element takes R (..., 3, 3), v (..., 3) and p (..., 3); "
+                             f"got shapes {R.shape}, {v.shape} and {p.shape}")
+        batch = np.broadcast_shapes(R.shape[:-2], v.shape[:-1], p.shape[:-1])
+        R = xp.broadcast_to(R, batch + (3, 3))
+        v, p = (xp.broadcast_to(x, batch + (3,)) for x in (v, p))
         top = xp.concatenate([R, v[..., None], p[..., None]], axis=-1)
         bottom = xp.broadcast_to(xp.asarray(np.eye(5)[3:]), top.shape[:-2] + (2, 5))
         return xp.concatenate([top, bottom], axis=-2)
