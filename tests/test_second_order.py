@@ -444,6 +444,9 @@ def test_failures_name_accel_and_events_on_both_backends():
 
     sol = lf.solve_second_order(accel, np.eye(3), np.ones(3), (0, 1), h=0.1, group=lf.SO3)
     assert not sol.success and sol.message.startswith("step failed: accel returned NaN")
+    # a mistake at the first call names accel's own arguments, not the packed state on TG
+    with pytest.raises(TypeError, match=r"configuration g of shape \(3, 3\) and the velocity w"):
+        lf.solve_second_order(lambda t, g: g, np.eye(3), np.ones(3), (0, 1), h=0.1, group=lf.SO3)
     jax = pytest.importorskip("jax")
     from lieflow import jax_runtime
     jax_runtime.setup()

@@ -238,7 +238,8 @@ class TangentBundle:
                 a = np.asarray(accel(t, g, w, *args), dtype=float)
             except Exception as err:  # the user's function: name it and the time
                 raise GeneratorError(Outcome.GENERATOR_RAISED, who="accel", t=float(t),
-                                     error=f"{type(err).__name__}: {err}") from err
+                                     error=f"{type(err).__name__}: {err}", g_shape=g.shape,
+                                     w_shape=w.shape) from err
             if a.shape != (dim,):
                 if a.size != dim or a.ndim > 1:
                     raise GeneratorError(Outcome.GENERATOR_SHAPE, who="accel", t=float(t),
