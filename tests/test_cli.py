@@ -199,6 +199,9 @@ def test_methods_lists_every_method(capsys):
     # a figure that cannot be written is named before anything is computed
     ["simulate", "imu", "--plot", "/nonexistent-folder/x.png"],
     ["simulate", "pendulum", "--plot", "run.json"],
+    # an output folder that is a file, or below one
+    ["figure1", "--quick", "--out", __file__],
+    ["convergence", "example23", "--out", __file__ + "/sub"],
 ])
 def test_bad_options_give_one_line_and_status_2(argv, capsys):
     with pytest.raises(SystemExit) as exc:

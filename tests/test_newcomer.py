@@ -208,3 +208,64 @@ def test_every_subcommand_without_the_extras(argv, status, tmp_path):
     if status == 2:  # one line that names the extra, and nothing computed or written
         assert out.stderr.count("\n") == 1 and 'pip install "lieflow[plot]"' in out.stderr
         assert out.stdout == "" and not any(tmp_path.glob("*.png"))
+
+
+# -- a third review as a newcomer (core solve, ensembles, S3) ---------------------------------
+
+def test_event_attributes_are_checked_as_scipy_checks_them():
+    for attribute, value, match in (("terminal", -1, "terminal must be a bool or a positive int"),
+                                    ("terminal", 1.5, "terminal must be"),
+                                    ("direction", "up", "direction must be a number")):
+        def event(t, y):
+            return y[0, 0] - 0.5
+
+        setattr(event, attribute, value)
+        with pytest.raises(ValueError, match=match):
+            lf.solve(example23.generator, example23.Y0, (0, 1), h=0.1, action=ACTION, events=event)
+
+
+def test_to_scipy_takes_float32_points_at_float32_round_off_and_check_false():
+    q = lf.S3.exp(np.array([0.3, 0.2, 0.1])) * (1 + 6e-8)  # float32's round-off, about
+    np.testing.assert_allclose(lf.S3.to_scipy(q.astype(np.float32)).as_quat(), q, atol=1e-7)
+    with pytest.raises(ValueError, match="not an element of S3"):
+        lf.S3.to_scipy(q)  # float64: 1e-10
+    np.testing.assert_allclose(lf.S3.to_scipy(q, check=False).as_quat(), q / np.linalg.norm(q),
+                               atol=1e-15)
+    R = lf.SO3.exp(np.array([0.3, 0.2, 0.1]))
+    assert lf.SO3.to_scipy(R.astype(np.float32)).as_matrix().shape == (3, 3)
+    assert lf.SO3.to_scipy(R + 1e-7, check=False).as_matrix().shape == (3, 3)
+
+
+def test_a_step_too_small_for_a_grid_is_named_before_any_memory_is_taken():
+    with pytest.raises(ValueError, match=r"h = 1e-300 needs 1e\+300 steps.*give a larger h"):
+        lf.solve(spin, np.eye(3), (0, 1), h=1e-300, action=ACTION)
+
+
+def test_args_are_passed_as_one_object_and_the_mistake_says_so():
+    def generator(t, y, a, b):
+        return spin(t, y)
+
+    with pytest.raises(TypeError, match=r"generator\(t, y, args\) with args passed on as one object"):
+        lf.solve(generator, np.eye(3), (0, 1), h=0.1, action=ACTION, args=(1.0, 2.0))
+
+
+def test_sampling_seeds_are_integers():
+    with pytest.raises(ValueError, match="must be integers"):
+        lf.sampling.normal(1.5, 0, 3)
+    np.testing.assert_array_equal(lf.sampling.normal(np.int64(3), 0, 2), lf.sampling.normal(3, 0, 2))
+
+
+def test_every_method_row_has_every_column():
+    rows = lf.methods()
+    keys = set(rows[0])
+    assert all(set(r) == keys for r in rows) and "dexpinv" in keys
+    assert {r["name"]: r["dexpinv"] for r in rows}["rkmk4_opt"] is None
+
+
+def test_a_custom_tableau_with_embedded_weights_says_it_runs_fixed_steps():
+    from lieflow.methods.tableau import tableau_from_text
+    bs = tableau_from_text([[], ["1/2"], ["0", "3/4"], ["2/9", "1/3", "4/9"]], ["2/9", "1/3", "4/9", "0"],
+                           ["0", "1/2", "3/4", "1"], 3, "bs23",
+                           b_hat=["7/24", "1/4", "1/3", "1/8"], order_hat=2)
+    with pytest.raises(ValueError, match="custom tableau runs fixed steps only"):
+        lf.solve(spin, np.eye(3), (0, 1), method=lf.RKMK(bs), action=ACTION)

@@ -57,6 +57,19 @@ def _positive(text: str) -> float:
     return value
 
 
+def _folder(text: str) -> str:
+    """argparse type: a folder to write into (created if missing), not an existing file or
+    a path through one, checked before anything is computed."""
+    path = Path(text)
+    for part in (path, *path.parents):
+        if part.exists():
+            if not part.is_dir():
+                raise argparse.ArgumentTypeError(f"{text!r} is not a folder ({str(part)!r} is a "
+                                                 "file)")
+            break
+    return text
+
+
 def _figure_file(text: str) -> str:
     """argparse type: a file a figure can be written to (its folder exists; its suffix, if
     any, one of matplotlib's formats), checked before anything is computed."""
@@ -148,7 +161,7 @@ def _add_figure1(sub) -> None:
                        "by rk4, rkmk4, rkmk4_opt, rkmk6, lie_euler, cg3 and cf4; truth rkmk6 at "
                        "h = 1e-4, cross-checked against DOP853. Writes figure1.png, "
                        "figure1.csv and figure1.json and prints the table.")
-    p.add_argument("--out", default=".", metavar="DIR",
+    p.add_argument("--out", default=".", type=_folder, metavar="DIR",
                    help="folder for figure1.{png,csv,json} (created if missing; default: .)")
     p.add_argument("--quick", action="store_true",
                    help="drop h = 1e-4 and use DOP853 (rtol = atol = 1e-13) as the truth")
@@ -165,7 +178,7 @@ def _add_convergence(sub, method_names) -> None:
                    help=f"one of: {', '.join(STUDIES)}")
     p.add_argument("--methods", nargs="+", choices=method_names, metavar="M",
                    help=f"methods to compare (default: {' '.join(STUDY_METHODS)})")
-    p.add_argument("--out", default=".", metavar="DIR", help="folder for the plot (default: .)")
+    p.add_argument("--out", default=".", type=_folder, metavar="DIR", help="folder for the plot (default: .)")
     p.set_defaults(run=_cmd_convergence, needs=lambda args: PLOTTING)
 
 
@@ -193,7 +206,7 @@ def _add_simulate(sub, method_names) -> None:
     p.add_argument("--workers", type=int, metavar="K",
                    help="with --monte-carlo: processes on this machine (default: every core)")
     p.add_argument("--seed", type=int, default=0, help="with --monte-carlo: of the draws (default 0)")
-    p.add_argument("--out", default=".", metavar="DIR",
+    p.add_argument("--out", default=".", type=_folder, metavar="DIR",
                    help="with --monte-carlo: folder for the outputs (default: .)")
     p.set_defaults(run=_cmd_simulate,
                    needs=lambda args: PLOTTING if args.plot or args.monte_carlo else ())

@@ -26,8 +26,17 @@ class EventTracker:
         self.events = events
         self.values = [self._value(i, t0, y0, first=True) for i in range(len(events))]
         self.remaining = []
-        for ev in events:
+        for i, ev in enumerate(events):
             terminal = getattr(ev, "terminal", False)
+            if not (isinstance(terminal, bool) or (isinstance(terminal, (int, np.integer))
+                                                    and terminal > 0)):
+                raise ValueError(f"event {i} ({_name(ev)}): terminal must be a bool or a positive "
+                                 f"int (stop at that occurrence), as in SciPy; got {terminal!r}")
+            direction = getattr(ev, "direction", 0)
+            if isinstance(direction, bool) or not isinstance(direction, (int, float, np.number)) \
+                    or not np.isfinite(direction):
+                raise ValueError(f"event {i} ({_name(ev)}): direction must be a number (> 0: "
+                                 f"rising zeros only, < 0: falling, 0: both); got {direction!r}")
             self.remaining.append(int(terminal) if not isinstance(terminal, bool) else (1 if terminal else 0))
         self.found_t = [[] for _ in events]
         self.found_y = [[] for _ in events]

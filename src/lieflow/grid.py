@@ -9,6 +9,10 @@ import numpy as np
 from .validation import check_count, check_step
 
 
+#: The most steps of a fixed-step grid (800 MB of times; a solve keeps a state per step).
+MAX_STEPS = 10**8
+
+
 def step_times(t0: float, t1: float, h: float) -> np.ndarray:
     """Grid from ``t0`` to ``t1`` with spacing ``h`` (direction from the span); the last
     step is shortened to land exactly on ``t1``. A last step within 1e-9 h of a full
@@ -17,6 +21,10 @@ def step_times(t0: float, t1: float, h: float) -> np.ndarray:
     steps, not 100 and a sliver, and ``(1e6, 1e6 + 0.011)`` at ``h = 0.001`` gives 11."""
     rounding = 2.0 * float(np.spacing(max(abs(t0), abs(t1))))
     n = max(1, math.ceil((abs(t1 - t0) - rounding) / h - 1e-9))
+    if n > MAX_STEPS:
+        raise ValueError(f"h = {h!r} needs {n:.3g} steps over [{t0!r}, {t1!r}], more than the "
+                         f"{MAX_STEPS:.0e} of a fixed-step grid (its times alone would take "
+                         f"{8 * n / 2**30:.3g} GiB): give a larger h, or split the span")
     direction = 1.0 if t1 >= t0 else -1.0
     t = t0 + direction * h * np.arange(n + 1)
     t[-1] = t1

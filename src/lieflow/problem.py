@@ -114,8 +114,11 @@ def define(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinat
     control = None
     if h is None:
         if not method.adaptive:
+            embedded = getattr(getattr(method, "tableau", None), "b_hat", None) is not None
             raise ValueError(f"method {method.name!r} has no error estimate: give a step size h, "
-                             f"or choose an adaptive method ({names_with('adaptive')})")
+                             f"or choose an adaptive method ({names_with('adaptive')})"
+                             + ("; a tableau's b_hat is checked for its order, but lf.RKMK of "
+                                "a custom tableau runs fixed steps only" if embedded else ""))
         control = StepControl.checked(**{k: v for k, v in options.items() if v is not None})
     else:
         given = [k for k, v in options.items() if v is not None]

@@ -28,6 +28,10 @@ from scipy.special import ndtri
 def _words(seed, start, stop, count, stream):
     """``(stop - start, count)`` 64-bit words: trajectory ``i``'s row read at counter
     blocks ``[i w, (i + 1) w)`` of Philox keyed by ``(seed, stream)``."""
+    integral = all(isinstance(x, (int, np.integer)) and not isinstance(x, bool)
+                   for x in (seed, stream))
+    if not integral:  # int(1.5) would quietly give seed 1's numbers
+        raise ValueError(f"seed and stream must be integers in [0, 2^64); got {seed!r}, {stream!r}")
     seed, stream = int(seed), int(stream)
     if not (0 <= seed < 2**64 and 0 <= stream < 2**64):
         raise ValueError(f"seed and stream must be integers in [0, 2^64); got {seed}, {stream}")

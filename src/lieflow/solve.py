@@ -79,7 +79,12 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
         direction of integration), interpolated on the manifold.
     events : callable or list of callables, optional
         ``event(t, y) -> float``; zeros are located on the dense output to round-off.
-        Attributes ``terminal`` (bool or count) and ``direction`` as in SciPy.
+        Attributes ``terminal`` (bool or count) and ``direction`` as in SciPy. As in
+        SciPy, an event is seen where its sign differs at the two ends of a step, so two
+        zeros inside one step go unseen: where a Lie method is exact (constant body
+        rates, say) its error estimate vanishes and adaptive steps grow without bound, and
+        ``max_step`` (at most the shortest time between zeros) keeps events from being
+        stepped over.
     backend : {None, "numpy", "jax"}
         ``"jax"`` runs the compiled path (:mod:`lieflow.compiled`, extra
         ``lieflow[jax]``; the generator must be traceable); None picks it when ``y0``

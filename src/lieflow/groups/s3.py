@@ -246,13 +246,15 @@ class _S3(RotationAlgebra):
         (scalar last), so this is ``rotation.as_quat()``."""
         return scipy_rotation(rotation).as_quat()
 
-    def to_scipy(self, q):
+    def to_scipy(self, q, check=True, tol=None):
         """A ``scipy.spatial.transform.Rotation`` of unit quaternions ``q`` (``(4,)`` or
-        ``(N, 4)``, scalar last), checked to be unit to 1e-10 first (SciPy would silently
-        normalise)."""
+        ``(N, 4)``, scalar last), with ``check`` verified to be unit to ``tol`` first
+        (default 1e-10, or 64 ulps of ``q``'s float type when coarser: SciPy would
+        silently normalise)."""
         from scipy.spatial.transform import Rotation
 
-        return Rotation.from_quat(self.scipy_input(q, "one quaternion (4,) or a batch (N, 4)"))
+        return Rotation.from_quat(self.scipy_input(
+            q, "one quaternion (4,) or a batch (N, 4)", check, tol))
 
 
 #: The unit quaternions (module-level singleton); ``UnitQuaternion`` is the same group.

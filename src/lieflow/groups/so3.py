@@ -7,7 +7,7 @@ import numpy as np
 
 from .._backend import asarray, assemble, components, is_jax_array, kernel_namespace, namespace
 from . import coefficients as coef
-from .base import LieGroup
+from .base import LieGroup, default_tol
 from .matrix import nearest_rotation, orthogonality_defects
 
 # vee(W) = (W21, W02, W10) - (W12, W20, W01), halved
@@ -262,15 +262,19 @@ class RotationAlgebra(LieGroup):
         return assemble(self.dexpinv_right_derivative_components(
             components(w, xp), components(dw, xp), components(y, xp)), xp)
 
-    def scipy_input(self, x, what: str):
+    def scipy_input(self, x, what: str, check=True, tol=None):
         """``x`` as a float array of one element or a batch of them (``what`` names the
-        shapes), checked for membership: what ``to_scipy`` hands to SciPy, which would
+        shapes), with ``check`` verified to lie on the group to ``tol`` (default: as
+        :meth:`~lieflow.groups.base.LieGroup.check` for ``x``'s own float type, so float32
+        points pass at float32 round-off): what ``to_scipy`` hands to SciPy, which would
         silently normalise a point off the group."""
+        tol = default_tol(x) if tol is None else tol
         x = np.asarray(x, dtype=float)
         k = len(self.point_shape)
         if x.ndim not in (k, k + 1):
             raise ValueError(f"to_scipy takes {what}; got shape {x.shape}")
-        self.check(x)
+        if check:
+            self.check(x, tol)
         return x
 
 
@@ -408,13 +412,15 @@ class _SO3(RotationAlgebra):
         from a ``scipy.spatial.transform.Rotation`` (active rotations, both libraries)."""
         return scipy_rotation(rotation).as_matrix()
 
-    def to_scipy(self, R):
+    def to_scipy(self, R, check=True, tol=None):
         """A ``scipy.spatial.transform.Rotation`` of rotation matrices ``R`` (``(3, 3)``
-        or ``(N, 3, 3)``), checked to lie on SO(3) to 1e-10 first (SciPy would silently
+        or ``(N, 3, 3)``), with ``check`` verified to lie on SO(3) to ``tol`` first (default
+        1e-10, or 64 ulps of ``R``'s float type when coarser: SciPy would silently
         orthogonalise a matrix that does not)."""
         from scipy.spatial.transform import Rotation
 
-        return Rotation.from_matrix(self.scipy_input(R, "one (3, 3) rotation or a batch (N, 3, 3)"))
+        return Rotation.from_matrix(self.scipy_input(
+            R, "one (3, 3) rotation or a batch (N, 3, 3)", check, tol))
 
 
 def scipy_rotation(rotation):

@@ -121,7 +121,9 @@ class System:
         self.kind = kind
         self.nfev = 0
         #: how a mistake at the first call says the generator is called (None: the usual)
-        self.call = None
+        self.call = None if args is None else (
+            "generator(t, y, args) with args passed on as one object (not unpacked into "
+            "separate arguments as SciPy's args are)")
         # the kernels of a stage, resolved here for the action, the coordinate map and the
         # point kind, not at every call (Example 23, rkmk87: three layers of dispatch were
         # 0.4 us of the 5.6 us of a move, 0.7 of the 3.3 us of a dexpinv)
@@ -201,6 +203,8 @@ class Method:
     fevals: int
     exponentials: int
     commutators: int
+    #: dexpinv evaluations per step (RKMK methods; None: the method uses none)
+    dexpinvs: int | None = None
     #: action classes accepted (``isinstance``: subclasses too)
     actions: tuple = (LeftAction, RightAction, ConjugationAction)
     #: True when the method is built for the exponential map only
@@ -244,7 +248,7 @@ class Method:
         return dict(name=self.name, order=self.order, stages=self.stages, fevals=self.fevals,
                     exponentials=self.exponentials, commutators=self.commutators,
                     intrinsic=self.intrinsic, adaptive=self.adaptive, fsal=self.fsal,
-                    dense_order=self.dense_order,
+                    dense_order=self.dense_order, dexpinv=self.dexpinvs,
                     actions=tuple(a.__name__ for a in self.actions))
 
     def __repr__(self):

@@ -51,9 +51,6 @@ class RKMK(HermiteDense, Method):
         self.dexpinvs = moved  # one (closed-form or truncated-series) dexpinv per moved stage
         self.dense_order = self.dense_order_for(self.order)
 
-    def describe(self):
-        return dict(super().describe(), dexpinv=self.dexpinvs)
-
     def _truncation(self, system):
         return None if system.group.exact_dexpinv else max(self.order - 2, 0)
 

@@ -79,7 +79,9 @@ class ButcherTableau:
         Classical order; every rooted-tree condition up to it is verified.
     name : str
     b_hat : (s,) array_like, optional
-        Weights of an embedded method (error estimate), of order ``order_hat``.
+        Weights of an embedded method, of order ``order_hat`` (its order conditions are
+        verified). The shipped adaptive pairs (``rkmk23``, ``rkmk45``, ``rkmk87``) are
+        built on such tableaux; ``lf.RKMK`` of a custom tableau runs fixed steps only.
     order_hat : int, optional
     """
 
