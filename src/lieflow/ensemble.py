@@ -181,8 +181,8 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
                         "finish(partial): see lieflow.reducers")
     if getattr(reduce, "needs_steps", False) and save != "all":
         raise ValueError(f"{type(reduce).__name__} needs every step stored: pass save='all'")
-    if args is not None and args_axis == 0:
-        _check_rows(args, n)
+    if args is not None:
+        _check_axes(args, args_axis, n)
     solver = ChunkSolver(generator=generator, t=t, method=method, action=action, coords=coords,
                          kind=kind, args_axis=args_axis if args is not None else None, save=save,
                          backend=backend, unroll=int(unroll), block=block, devices=None,
@@ -210,14 +210,36 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     return chunking.combine(parts, t, save, n, reduce, workers)
 
 
-def _check_rows(args, n):
-    """Every leaf of ``args`` (batched along axis 0) has one row per trajectory."""
+def _check_axes(args, axis, n, where="args"):
+    """Every leaf of ``args`` batched by ``axis`` (an int, None, or a pytree prefix of
+    ``args``, as ``jax.vmap``'s ``in_axes``) has ``n`` entries (one per trajectory) along
+    its axis; a ``ValueError`` naming the leaf, or the key of ``axis`` that ``args`` lacks."""
+    if axis is None:
+        return
+    if isinstance(axis, bool) or not isinstance(axis, (int, dict, list, tuple)):
+        raise ValueError(f"args_axis={axis!r} is not an int, None or a pytree prefix of args")
+    if isinstance(axis, dict):
+        missing = sorted(set(axis) - set(args)) if isinstance(args, dict) else None
+        if missing is None or missing:
+            raise ValueError(f"args_axis has the keys {sorted(axis)}, which are not a prefix of "
+                             f"{where}" + (f" (it has no {missing})" if missing else
+                                           f" (not a dict: {type(args).__name__})"))
+        for key, value in args.items():
+            _check_axes(value, axis.get(key), n, f"{where}[{key!r}]")
+        return
+    if isinstance(axis, (list, tuple)):
+        if not isinstance(args, (list, tuple)) or len(args) != len(axis):
+            raise ValueError(f"args_axis={axis!r} is not a prefix of {where}")
+        for i, (value, ax) in enumerate(zip(args, axis)):
+            _check_axes(value, ax, n, f"{where}[{i}]")
+        return
     for leaf in _leaves(args):
-        rows = np.shape(leaf)[0] if np.ndim(leaf) else None
-        if rows != n:
-            raise ValueError(f"args has a leaf of shape {np.shape(leaf)}: with args_axis=0 each "
-                             f"leaf needs one row per trajectory ({n}, the length of y0s), or pass "
-                             f"args_axis=None to share the parameters among all trajectories")
+        shape = np.shape(leaf)
+        if len(shape) <= axis or shape[axis] != n:
+            raise ValueError(f"{where} has a leaf of shape {shape}: with args_axis={axis} each "
+                             f"leaf needs one row per trajectory ({n}, the length of y0s) along "
+                             f"axis {axis}, or pass args_axis=None to share the parameters "
+                             "among all trajectories")
 
 
 def _named(value):
