@@ -269,3 +269,11 @@ def test_a_custom_tableau_with_embedded_weights_says_it_runs_fixed_steps():
                            b_hat=["7/24", "1/4", "1/3", "1/8"], order_hat=2)
     with pytest.raises(ValueError, match="custom tableau runs fixed steps only"):
         lf.solve(spin, np.eye(3), (0, 1), method=lf.RKMK(bs), action=ACTION)
+
+
+def test_a_nan_initial_value_in_an_ensemble_is_named_by_its_row():
+    y0s = np.stack([np.eye(3)] * 4)
+    y0s[2, 0, 0] = np.nan
+    with pytest.raises(ValueError, match=r"1 of its 4 rows \(the first: index 2\)"):
+        lf.solve_ensemble(lambda t, y: np.zeros(y.shape[:-2] + (3,)), y0s, (0, 1), h=0.1,
+                          action=ACTION)

@@ -396,8 +396,11 @@ def _point_kind(action, y0s, points):
 
 def _check_points(action, kind, y0s, tol):
     """Every initial value finite and, for group elements, on the group to ``tol``."""
-    if not np.all(np.isfinite(y0s)):
-        raise ValueError("y0s contains NaN or inf")
+    finite = np.isfinite(y0s.reshape(len(y0s), -1)).all(axis=1)
+    if not finite.all():
+        bad = np.flatnonzero(~finite)
+        raise ValueError(f"y0s contains NaN or inf: {len(bad)} of its {len(y0s)} rows (the "
+                         f"first: index {int(bad[0])})")
     if kind != "element":
         return
     n = y0s.shape[0]
