@@ -78,6 +78,11 @@ def exp_components(w):
 
 #: The coefficients of :func:`angle_coefficients`, in its order.
 _ANGLE = (coef.sinc, coef.one_minus_cos, coef.half_cot)
+#: Those of ``dexp_u`` (Rodrigues' ``a``, ``b``) and of its derivative in ``u`` (with SE(3)'s
+#: ``c``, ``d``): each set one kernel on JAX (:func:`lieflow.groups.coefficients.together`),
+#: not a select of series and closed form per coefficient.
+_DEXP = (coef.one_minus_cos, coef.t_minus_sin)
+_DEXP_DERIVATIVE = (coef.one_minus_cos, coef.t_minus_sin, coef.se3_c, coef.se3_d)
 
 
 def angle_coefficients(t2):
@@ -214,7 +219,7 @@ class RotationAlgebra(LieGroup):
     def dexp_right_components(self, u, v):
         """``dexp_{u,right}(v) = J_l(u) v`` on components (the kernel of :meth:`_dexp_right`)."""
         t2 = dot_components(u, u)
-        return rodrigues_components(u, v, coef.one_minus_cos(t2), coef.t_minus_sin(t2))
+        return rodrigues_components(u, v, *coef.together(t2, _DEXP))
 
     def dexpinv_right_components(self, u, v):
         """``dexpinv_{u,right}(v) = J_l(u)^{-1} v`` on components (the kernel of
@@ -239,14 +244,15 @@ class RotationAlgebra(LieGroup):
         """:meth:`dexp_right_derivative` on components (:func:`dexp_derivative_components`
         with its coefficients at ``t^2 = w . w``)."""
         t2 = dot_components(w, w)
-        return dexp_derivative_components(w, dw, y, coef.one_minus_cos(t2), coef.t_minus_sin(t2),
-                                          coef.se3_c(t2), coef.se3_d(t2))
+        return dexp_derivative_components(w, dw, y, *coef.together(t2, _DEXP_DERIVATIVE))
 
     def dexpinv_right_derivative_components(self, w, dw, y):
         """:meth:`dexpinv_right_derivative` on components
         (:func:`dexpinv_derivative_components` with its coefficients at ``t^2 = w . w``)."""
         t2 = dot_components(w, w)
-        return dexpinv_derivative_components(w, dw, y, coef.half_cot(t2), coef.half_cot_prime(t2))
+        # g from the kernel of exp(w) and dexpinv_w (one kernel per angle on JAX)
+        return dexpinv_derivative_components(w, dw, y, dexpinv_coefficient(t2),
+                                             coef.half_cot_prime(t2))
 
     def dexp_right_derivative(self, w, dw, y):
         """``d/ds dexp_{w + s dw, right}(y)`` at ``s = 0``, ``(..., 3)`` each -> ``(..., 3)``:
