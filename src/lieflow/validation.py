@@ -48,10 +48,10 @@ def traced_call_error(who=None) -> TracedCallError:
     that last called :func:`check_not_traced` in this thread) called inside the user's
     ``jax.jit``, ``jax.grad`` or ``jax.vmap``."""
     who = who or getattr(_CALLER, "who", "lf.solve")
-    return TracedCallError(f"{who} runs its own compiled loop and returns its results on the host, so "
-                     f"it cannot be called inside jax.jit, jax.grad or jax.vmap (nor with a "
-                     f"generator that closes over their traced values): for a traceable, "
-                     f"differentiable solve use {TRACEABLE[who]}")
+    return TracedCallError(f"{who} runs its own compiled loop and returns its results on the "
+                           f"host, so it cannot be called inside jax.jit, jax.grad or jax.vmap "
+                           f"(nor with a generator that closes over their traced values): for a "
+                           f"traceable, differentiable solve use {TRACEABLE[who]}")
 
 
 def check_not_traced(who, *values):
