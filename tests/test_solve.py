@@ -320,3 +320,17 @@ def test_max_steps_and_underflow_name_the_time():
                    first_step=1e-7)
     assert sol.outcome is lf.Outcome.STEP_UNDERFLOW and sol.n_steps == 0
     assert "step size 1e-07" in sol.message and "t = 10000000000.0" in sol.message
+
+
+def test_step_grids_merge_only_the_rounding_of_the_span():
+    from lieflow.grid import step_times
+
+    # far from t = 0 the span t1 - t0 is rounded by ~1e-10: no sliver step, no repeated time
+    t = step_times(1e6, 1e6 + 0.011, 0.001)
+    assert len(t) == 12 and t[-1] == 1e6 + 0.011 and np.diff(t).min() > 0.9e-3
+    assert len(step_times(0.0, 10.0, 0.1)) == 101
+    # a last step that is really shorter is kept
+    t = step_times(0.0, 1.05, 0.1)
+    assert len(t) == 12 and t[-1] - t[-2] == pytest.approx(0.05)
+    with pytest.raises(ValueError, match="give a larger h"):
+        step_times(0.0, 1.0, 1e-9)

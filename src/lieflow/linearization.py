@@ -462,12 +462,10 @@ class _RescaledSteps(System):
     def _call(self, spec, t, y, w, expected):
         """The user's generator at one time, checked: its value as a float array."""
         try:
-            if not spec.m:
-                xi = spec.generator(t, y) if spec.args is None else spec.generator(t, y, spec.args)
-            elif spec.args is None:
-                xi = spec.generator(t, y, w)
+            if spec.m:
+                xi = _with_noise(spec.generator, spec.args, w)(t, y)
             else:
-                xi = spec.generator(t, y, spec.args, w)
+                xi = spec.generator(t, y) if spec.args is None else spec.generator(t, y, spec.args)
             xi = np.asarray(xi, dtype=float)
         except Exception as err:  # the user's code failed
             raise GeneratorError(Outcome.GENERATOR_RAISED, who="generator", t=float(t),
