@@ -14,7 +14,9 @@ Each solver runs at rtol = atol in ``TOLS`` (1e-4 .. 1e-12; the low-order ``cf43
 their tails would cost most of the run):
 
 * lieflow ``rkmk45``, ``rkmk87`` (DOP853's tableau as RKMK), ``cf43``, ``rkmk23``
-  (``lf.solve`` / ``lf.solve_second_order`` with ``h`` left out); on the multirotor
+  (``lf.solve`` / ``lf.solve_second_order`` with ``h`` left out); on Example 23 also
+  ``rkmk45`` and ``rkmk87`` in Cayley coordinates (``coordinates="cayley"``: SO(3)'s
+  closed-form ``cay`` and ``dcayinv``, no trigonometry; labels ``... cayley``); on the multirotor
   ``rkmk45`` and ``rkmk87`` on both ``SE(3) x| se(3)`` (``semidirect``, the default) and
   ``SE(3) x R^6`` (``direct``);
 * SciPy ``solve_ivp`` RK45 and DOP853 on the embedded system (``example23.vector_field``;
@@ -64,6 +66,8 @@ SKIP_BELOW = {("example23", "cf43"): 1e-10, ("example23", "rkmk23"): 1e-10,
               ("multirotor", "cf43"): 1e-9, ("multirotor", "rkmk23"): 1e-10}
 MR_FORMULATIONS = {"rkmk45": ("semidirect", "direct"), "rkmk87": ("semidirect", "direct"),
                    "cf43": ("semidirect",), "rkmk23": ("semidirect",)}
+#: also run on Example 23 with coordinates="cayley" (SO(3)'s closed-form Cayley map)
+CAYLEY_METHODS = ("rkmk45", "rkmk87")
 SCIPY_METHODS = ("RK45", "DOP853")
 LIELAB_COEFFICIENTS = ("RKDP54_7M", "RKF45a", "RKF45b")
 REPEATS = 3
@@ -103,13 +107,15 @@ def ex23_row(solver, method, formulation, tol, steps, rejected, nfev, R, seconds
                ex.error(ex.reference(), R), R, seconds)
 
 
-def ex23_lieflow_job(method, tol):
-    """``lf.solve`` with adaptive steps at ``rtol = atol = tol``: a job for :func:`measure`."""
+def ex23_lieflow_job(method, tol, coordinates="exp"):
+    """``lf.solve`` with adaptive steps at ``rtol = atol = tol`` in ``coordinates``: a job for
+    :func:`measure`."""
     return job(lambda: lf.solve(ex.generator, ex.Y0, (0.0, ex.T1), method=method, action=ex.ACTION,
-                                rtol=tol, atol=tol),
-               f"lieflow {method} tol={tol}",
-               lambda sol, seconds: ex23_row("lieflow", method, "SO(3)", tol, sol.n_steps, sol.n_rejected,
-                                             sol.nfev, sol.y[-1], seconds))
+                                rtol=tol, atol=tol, coordinates=coordinates),
+               f"lieflow {method} {coordinates} tol={tol}",
+               lambda sol, seconds: ex23_row("lieflow", method, f"SO(3) {coordinates}", tol,
+                                             sol.n_steps, sol.n_rejected, sol.nfev, sol.y[-1],
+                                             seconds))
 
 
 def ex23_scipy_job(method, tol):
@@ -211,6 +217,8 @@ def groups(rows, problem):
             label = f"{r['solver']} {r['method']}"
             if r["solver"] == "lieflow" and r["problem"] == "multirotor":
                 label += f" {r['formulation']}"
+            elif r["formulation"].endswith("cayley"):
+                label += " cayley"
             out.setdefault(label, []).append(r)
     return out
 
@@ -375,6 +383,7 @@ def print_defects(result, check):
 def jobs(tols, mr_reference):
     """lieflow's and SciPy's jobs on both problems at the tolerances ``tols``."""
     out = [ex23_lieflow_job(m, tol) for m in LIEFLOW_METHODS for tol in tolerances("example23", m, tols)]
+    out += [ex23_lieflow_job(m, tol, "cayley") for m in CAYLEY_METHODS for tol in tols]
     out += [ex23_scipy_job(m, tol) for m in SCIPY_METHODS for tol in tols]
     out += [mr_lieflow_job(m, f, tol, mr_reference) for m in LIEFLOW_METHODS for f in MR_FORMULATIONS[m]
             for tol in tolerances("multirotor", m, tols)]

@@ -334,3 +334,129 @@ def test_dispersion_draws_do_not_depend_on_the_chunking():
     q, v = lf.SE3.exp(0.3 * rng.normal(size=(3, 6))), rng.normal(size=(3, 6))
     np.testing.assert_array_equal(dispersion.accel(1.3, q, v, nominal),
                                   np.stack([mr.accel(1.3, q[i], v[i]) for i in range(3)]))
+
+
+# --- what a new user met: failures in chunks, stores, reducers (review of the ensembles) ---
+
+def test_reducers_keep_a_failed_chunks_trajectories_in_their_places(problem, reference):
+    # a chunk whose generator raised is NaN after its last step, so Gather keeps its rows
+    # (NaN) where they belong, Moments leaves them out, Histogram counts them as NaN
+    bad = (problem["args"] >= 1.0) & (problem["args"] < 1.02)
+    lost = np.unique(np.flatnonzero(bad) // 30)  # the chunks of 30 that raise
+    rows = np.concatenate([np.arange(30 * c, 30 * c + 30) for c in lost])
+    gather = lf.solve_ensemble(**{**problem, "generator": raising_gain}, chunk_size=30, workers=1,
+                               reduce=reducers.Gather(lambda t, y: y[-1, :, 0, 0]))
+    assert not gather.success and gather.reduced.shape == (N,)
+    kept = np.setdiff1d(np.arange(N), rows)
+    np.testing.assert_array_equal(gather.reduced[kept], reference.y[-1, kept, 0, 0])
+    assert np.isnan(gather.reduced[rows]).all()
+    moments = lf.solve_ensemble(**{**problem, "generator": raising_gain}, chunk_size=30, workers=1,
+                                reduce=reducers.Moments())
+    assert moments.reduced["count"] == N - rows.size
+    hist = lf.solve_ensemble(**{**problem, "generator": raising_gain}, chunk_size=30, workers=1,
+                             reduce=reducers.Histogram(lambda t, y: y[-1, :, 0, 0], [-1.0, 1.0]))
+    assert hist.reduced["nan"] == rows.size and hist.reduced["counts"].sum() == N - rows.size
+
+
+def test_extrema_of_no_finite_value_is_nan_at_index_minus_one():
+    r = reducers.Extrema(lambda t, y: y)
+    from types import SimpleNamespace
+
+    partial = r.chunk(SimpleNamespace(t=np.zeros(1), y=np.full((3, 2), np.nan)), 4)
+    out = r.finish(partial)
+    assert np.isnan(out["min"]).all() and np.isnan(out["max"]).all()
+    assert (out["argmin"] == -1).all() and (out["argmax"] == -1).all()
+
+
+def test_a_chunk_whose_generator_raised_is_not_stored_and_is_solved_again(tmp_path, problem,
+                                                                            reference):
+    first = lf.solve_ensemble(**{**problem, "generator": raising_gain}, chunk_size=30, workers=1,
+                              store=tmp_path)
+    assert not first.success
+    stored = len(list(tmp_path.glob("chunk_*.npz")))
+    assert stored == 5 - len(first.failures)  # the chunks that ran to t1 only
+    again = lf.solve_ensemble(**problem, chunk_size=30, workers=1, store=tmp_path)  # cause fixed
+    assert again.success
+    np.testing.assert_array_equal(again.y, reference.y)
+
+
+def test_a_failure_at_a_later_chunks_first_call_is_that_chunks(problem, reference):
+    # the first chunk's first call shows mistakes in the generator; another chunk's failure
+    # there is its trajectories' (their data), not the whole ensemble's
+    def picky(t, y, gain):
+        if np.any(gain > 1.4):
+            raise ValueError("gain out of range")
+        return gained(t, y, gain)
+
+    ens = lf.solve_ensemble(**{**problem, "generator": picky}, chunk_size=50, workers=1)
+    assert not ens.success and "gain out of range" in ens.message
+    np.testing.assert_array_equal(np.concatenate([f.indices for f in ens.failures]),
+                                  np.arange(100, 150))
+    np.testing.assert_array_equal(ens.y[:, :100], reference.y[:, :100])
+    with pytest.raises(TypeError, match="its first call"):  # in the first chunk: a mistake
+        lf.solve_ensemble(**{**problem, "generator": picky, "args": problem["args"] + 1.0},
+                          chunk_size=50, workers=1)
+
+
+def test_a_negative_args_axis_cuts_along_that_axis(problem, reference):
+    wide = np.vstack([problem["args"]] * 3)  # (3, N): trajectories along the last axis
+
+    def first_row(t, y, gains):
+        return gained(t, y, gains[0])
+
+    for size in (None, 40):
+        ens = lf.solve_ensemble(**{**problem, "generator": first_row, "args": wide}, args_axis=-1,
+                                chunk_size=size, workers=1)
+        np.testing.assert_array_equal(ens.y, reference.y)
+
+
+def test_store_fingerprint_sees_every_edge_and_the_reducers_code(tmp_path, problem):
+    e1 = np.linspace(-1, 1, 2001)  # long: repr abbreviates it
+    e2 = e1.copy()
+    e2[500:1500] = np.linspace(e1[500], 0.9 * e1[1500], 1000)
+    assert repr(e1) == repr(e2)
+
+    def quantity(t, y):
+        return y[-1, :, 0, 0]
+
+    lf.solve_ensemble(**problem, reduce=reducers.Histogram(quantity, e1), store=tmp_path,
+                      chunk_size=50, workers=1)
+    with pytest.raises(ValueError, match="another run"):
+        lf.solve_ensemble(**problem, reduce=reducers.Histogram(quantity, e2), store=tmp_path,
+                          chunk_size=50, workers=1)
+    with pytest.raises(ValueError, match="another run"):  # same name, other code
+        lf.solve_ensemble(**problem, reduce=reducers.Histogram(lambda t, y: y[-1, :, 1, 1], e1),
+                          store=tmp_path, chunk_size=50, workers=1)
+
+
+def test_store_paths_that_cannot_be_stores(tmp_path, problem):
+    afile = tmp_path / "a.txt"
+    afile.write_text("x")
+    with pytest.raises(ValueError, match="is a file"):
+        lf.solve_ensemble(**problem, store=afile, workers=1)
+    with pytest.raises(ValueError, match="other files"):
+        lf.solve_ensemble(**problem, store=tmp_path, workers=1)
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    (damaged / "run.json").write_text("{not json")
+    with pytest.raises(ValueError, match="damaged run.json"):
+        lf.solve_ensemble(**problem, store=damaged, workers=1)
+
+
+def test_more_bad_options(problem):
+    with pytest.raises(TypeError, match=r"an instance: Moments\(\.\.\.\)"):
+        lf.solve_ensemble(**problem, reduce=reducers.Moments)
+    for retries in (-1, 1.5, "x", True):
+        with pytest.raises(ValueError, match="retries"):
+            lf.solve_ensemble(**problem, retries=retries)
+    with pytest.raises(ValueError, match="size"):
+        sampling.normal(1, 0, 3, size=-1)
+
+
+def test_a_closed_client_is_named(problem):
+    cluster = distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None)
+    c = distributed.Client(cluster)
+    c.close()
+    cluster.close()
+    with pytest.raises(ValueError, match="client is closed"):
+        lf.solve_ensemble(**problem, client=c)

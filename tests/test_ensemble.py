@@ -200,7 +200,7 @@ def test_args_need_one_row_per_trajectory():
                            args=np.ones(rows))
     # the same through a pytree args_axis, and a prefix naming a key args lacks (a typo,
     # which jax.vmap refuses too) is not taken as "shared"
-    with pytest.raises(ValueError, match=r"args\['k'\] has a leaf of shape \(3,\).*one row per"):
+    with pytest.raises(ValueError, match=r"args\['k'\] has shape \(3,\).*one row per"):
         solve_ensemble(lambda t, y, p: gen(t, y, p["k"]), random_rotations(4), (0, 1), h=0.1,
                        action=ACTION, args={"k": np.ones(3)}, args_axis={"k": 0})
     with pytest.raises(ValueError, match=r"not a prefix of args \(it has no \['h'\]\)"):

@@ -31,6 +31,7 @@ import pytest
 import scipy.linalg
 from scipy.special import bernoulli, factorial
 
+import lieflow as lf
 from convergence import log_slope
 from group_list import GROUPS
 from lieflow.groups.matrix import GL, SO, MatrixGroup
@@ -481,3 +482,31 @@ def test_rn_is_addition():
     x, y = np.random.default_rng(5).normal(size=(2, 4, 3))
     assert_close(G.compose(G.exp(x), G.exp(y)), G.exp(x + y), 1e-15)
     assert_close(G.exp(x)[..., :3, 3], x, 0.0)  # the point sits in the last column
+
+
+def test_generic_rotation_log_is_real_at_and_near_pi():
+    # SO(n)'s logarithm from the real Schur form: exp(log R) = R to round-off at angle pi
+    # (where logm is complex) and next to it (where logm lost 3.7e-9), and the closed form's
+    # value below pi; SO(4) with one and two half turns
+    G = lf.SO(3)
+    axis = np.array([0.6, 0.0, 0.8])
+    for angle in (1e-9, 1.0, np.pi - 1e-12, np.pi):
+        R = lf.SO3.exp(angle * axis)
+        L = G.log(R)
+        np.testing.assert_allclose(G.exp(L), R, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(np.linalg.norm(L), angle, rtol=4e-16, atol=1e-15)
+        if angle < np.pi - 1e-6:  # inside the injectivity radius: the closed form's
+            np.testing.assert_allclose(L, lf.SO3.log(R), rtol=0, atol=1e-15)
+    G4 = lf.SO(4)
+    for v in ([np.pi, 0, 0, 0, 0, 0], [np.pi, 0, 0, 0, 0, np.pi], [0.3, -1.1, 0.2, 2.0, 0.4, -0.7]):
+        R = G4.exp(np.asarray(v, dtype=float))
+        np.testing.assert_allclose(G4.exp(G4.log(R)), R, rtol=0, atol=2e-15)
+    np.testing.assert_allclose(G4.exp(G4.log(-np.eye(4))), -np.eye(4), rtol=0, atol=2e-15)
+
+
+@pytest.mark.parametrize("group, g", [(lf.SL(2), -np.eye(2)), (lf.SL(2), np.diag([-2.0, -0.5])),
+                                      (lf.GL(2), np.diag([-1.0, 1.0]))], ids=["-I", "negative", "GL"])
+def test_generic_log_without_a_real_principal_branch_is_refused(group, g):
+    # logm is complex there; its real part is not a logarithm (it was returned as one)
+    with pytest.raises(ValueError, match="no real principal logarithm"):
+        group.log(g)

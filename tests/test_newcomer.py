@@ -277,3 +277,37 @@ def test_a_nan_initial_value_in_an_ensemble_is_named_by_its_row():
     with pytest.raises(ValueError, match=r"1 of its 4 rows \(the first: index 2\)"):
         lf.solve_ensemble(lambda t, y: np.zeros(y.shape[:-2] + (3,)), y0s, (0, 1), h=0.1,
                           action=ACTION)
+
+
+# --- the groups used directly (a review of the groups API as a new user would use it) ----
+
+def test_every_public_map_names_the_shapes_it_takes():
+    cases = [(lambda: SO3.dexp(np.zeros(4), np.zeros(4)), r"argument 1 of SO\(3\)\.dexp .*\(\.\.\., 3\); got shape \(4,\)"),
+             (lambda: SO3.dexpinv(np.zeros(3), np.zeros(2), "right"), r"argument 2 of SO\(3\)\.dexpinv"),
+             (lambda: lf.SE3.Ad(np.eye(4), np.zeros(7)), r"argument 2 of SE\(3\)\.Ad .*\(\.\.\., 6\)"),
+             (lambda: lf.SE3.inverse(np.eye(3)), r"SE\(3\)\.inverse takes elements of shape \(\.\.\., 4, 4\)"),
+             (lambda: SO3.project(np.eye(4)), r"SO\(3\)\.project takes elements"),
+             (lambda: lf.S3.project(np.ones(3)), r"S3\.project takes elements of shape \(\.\.\., 4\)"),
+             (lambda: lf.SO2.bracket(np.zeros(1), np.zeros(3)), r"argument 2 of SO\(2\)\.bracket"),
+             (lambda: lf.SE23.dexp(np.zeros(6), np.zeros(9)), r"argument 1 of SE_2\(3\)\.dexp"),
+             (lambda: SO3.dexp(np.zeros(3), np.zeros(3), order=-1), "order must be None"),
+             (lambda: SO3.dexpinv(np.zeros(3), np.zeros(3), order="2"), "order must be None")]
+    for call, message in cases:
+        with pytest.raises(ValueError, match=message):
+            call()
+    # right shapes, batches and lists still work
+    assert SO3.dexp(np.zeros((2, 3)), [1.0, 2.0, 3.0], "right", 2).shape == (2, 3)
+
+
+def test_group_inputs_that_are_refused_not_quietly_changed():
+    with pytest.raises(TypeError, match="complex"):
+        SO3.exp(np.full(3, 0.1 + 1j))
+    with pytest.raises(ValueError, match="tol must be a finite number"):
+        SO3.check(5 * np.eye(3), tol=np.nan)
+    SO3.check(np.zeros((0, 3, 3)))  # an empty batch has nothing off the group
+    assert SO3.is_member(np.zeros((0, 3, 3)))
+    batch = np.stack([np.eye(3)] * 3 + [2 * np.eye(3)])
+    with pytest.raises(ValueError, match=r"at index 3 of the batch; lf\.SO3\.project\(g\)"):
+        SO3.check(batch)
+    with pytest.raises(ValueError, match=r"lf\.SL\(2\)\.project\(g\)"):
+        lf.SL(2).check(2 * np.eye(2))

@@ -39,6 +39,8 @@ def asarray(x, xp=None):
     xp = namespace(x) if xp is None else xp
     a = xp.asarray(x)
     if a.dtype.kind != "f":  # a cheap test: this runs in every kernel call
+        if a.dtype.kind == "c":  # astype would drop the imaginary part (with a warning only)
+            raise TypeError("lieflow's groups take real arrays; got a complex array")
         a = a.astype(xp.float64)
     return a
 

@@ -87,12 +87,15 @@ class Action:
         """
         raise NotImplementedError
 
+    def mover(self, element_of, kind):
+        """The function ``(u, y) -> act(element_of(u), y)`` for points of ``kind``, resolved
+        once per solve (:class:`~lieflow.methods.System`), so that a stage makes no
+        dispatch (``element_of``: a coordinate map, ``G.exp`` or ``G.cayley``)."""
+        return lambda u, y: self.act(element_of(u), y, kind)
+
     def exp_mover(self, kind):
-        """The function ``(u, y) -> act(exp(u), y)`` for points of ``kind``, resolved once
-        per solve (:class:`~lieflow.methods.System`), so that a stage makes no dispatch;
-        actions that multiply return the group's fused kernels."""
-        group = self.group
-        return lambda u, y: self.act(group.exp(u), y, kind)
+        """:meth:`mover` of ``exp``; actions that multiply return the group's fused kernels."""
+        return self.mover(self.group.exp, kind)
 
     def velocity(self, xi, y, kind=None):
         """The vector field ``y'`` in the embedding for algebra vector ``xi``."""
@@ -122,11 +125,14 @@ class LeftAction(Action):
             return self.group.act_on_vector(g, y)
         return self.group.compose(g, y)
 
-    def exp_mover(self, kind):
+    def mover(self, element_of, kind):
         G = self.group
         if kind == "vector":
-            return lambda u, y: G.act_on_vector(G.exp(u), y)
-        return G.left_exp
+            return lambda u, y: G.act_on_vector(element_of(u), y)
+        return lambda u, y: G.compose(element_of(u), y)
+
+    def exp_mover(self, kind):
+        return self.mover(self.group.exp, kind) if kind == "vector" else self.group.left_exp
 
     def velocity(self, xi, y, kind=None):
         if self._is_vector(y, kind):
@@ -155,6 +161,10 @@ class RightAction(Action):
 
     def act(self, g, y, kind=None):
         return self.group.compose(y, g)
+
+    def mover(self, element_of, kind):
+        compose = self.group.compose
+        return lambda u, y: compose(y, element_of(u))
 
     def exp_mover(self, kind):
         right_exp = self.group.right_exp

@@ -59,7 +59,7 @@ def available_cores() -> int:
 
 # --- running the chunks ------------------------------------------------------------------
 
-def run(solver, tasks, execute, store=None, progress=False):
+def run(solver, tasks, execute, store=None, progress=False, t=None):
     """Every task's :class:`~lieflow.result.EnsembleSolution`, in the order of ``tasks``.
 
     Parameters
@@ -72,9 +72,13 @@ def run(solver, tasks, execute, store=None, progress=False):
         (:func:`serial`, :func:`local_executor`, :func:`lieflow.distributed.executor`).
     store : Store, optional
         Chunks it holds are read instead of solved; each chunk solved is written to it as
-        soon as it arrives, so that an interrupted run resumes where it stopped.
+        soon as it arrives, so that an interrupted run resumes where it stopped. A chunk
+        that stopped before the end of the grid ``t`` (its generator raised: perhaps a
+        passing fault) is not written, so that running again solves it again.
     progress : bool
         A tqdm progress bar over the chunks.
+    t : array, optional
+        The run's time grid (for the store: which chunks ran to its end, :func:`reached`).
     """
     from tqdm.auto import tqdm
 
@@ -84,7 +88,7 @@ def run(solver, tasks, execute, store=None, progress=False):
               disable=not progress, desc="ensemble") as bar:
         for j, part in execute(solver, [tasks[i] for i in todo]):
             parts[todo[j]] = part
-            if store is not None:
+            if store is not None and (t is None or reached(part, t)):
                 store.save(tasks[todo[j]], part)
             bar.update()
     return parts
@@ -153,16 +157,28 @@ class Store:
     """
 
     def __init__(self, folder, fingerprint: str):
-        self.folder = Path(folder)
+        self.folder = Path(folder).expanduser()
+        if self.folder.exists() and not self.folder.is_dir():
+            raise ValueError(f"store={str(folder)!r} is a file; the store is a folder (it is "
+                             "created if missing): pass the path of a folder")
         self.folder.mkdir(parents=True, exist_ok=True)
         manifest = self.folder / "run.json"
         if manifest.exists():
-            held = json.loads(manifest.read_text()).get("fingerprint")
+            try:
+                held = json.loads(manifest.read_text()).get("fingerprint")
+            except (ValueError, AttributeError):
+                raise ValueError(f"the store {self.folder} has a damaged run.json: pass a new "
+                                 "folder, or empty this one") from None
             if held != fingerprint:
                 raise ValueError(f"the store {self.folder} holds the chunks of another run "
-                                 "(other initial values, parameters, grid, method or chunk "
-                                 "size): pass a new folder, or empty this one")
+                                 "(other initial values, parameters, grid, method, reducer or "
+                                 "chunk size; the default chunk size depends on the number of "
+                                 "workers, so give chunk_size= to resume with other workers): "
+                                 "pass a new folder, or empty this one")
         else:
+            if any(self.folder.iterdir()):
+                raise ValueError(f"the store {self.folder} is a folder of other files (it has "
+                                 "no run.json): pass a new or empty folder")
             manifest.write_text(json.dumps({"fingerprint": fingerprint}))
 
     def _path(self, task):
@@ -197,16 +213,52 @@ class Store:
 
 
 def fingerprint(*parts) -> str:
-    """A hash of the run's inputs (arrays by their bytes, the rest by ``repr``) for :class:`Store`."""
+    """A hash of the run's inputs for :class:`Store`: arrays by their bytes (``repr``
+    abbreviates long arrays, so two different ones could look the same), lists, tuples
+    and dicts item by item, functions by their name and code, other objects by their type
+    and attributes (a reducer's settings), the rest by ``repr``."""
     digest = hashlib.sha256()
     for part in parts:
-        if isinstance(part, np.ndarray) or hasattr(part, "__array__"):
-            a = np.ascontiguousarray(np.asarray(part))
-            digest.update(f"{a.dtype}{a.shape}".encode())
-            digest.update(a.tobytes())
-        else:
-            digest.update(repr(part).encode())
+        _feed(digest, part, depth=0)
     return digest.hexdigest()
+
+
+#: How deep :func:`fingerprint` follows attributes and containers before it takes ``repr``.
+FINGERPRINT_DEPTH = 6
+
+
+def _feed(digest, part, depth):
+    """Add ``part`` to ``digest`` (see :func:`fingerprint`)."""
+    if isinstance(part, np.ndarray) or (hasattr(part, "__array__") and not callable(part)):
+        a = np.ascontiguousarray(np.asarray(part))
+        digest.update(f"array {a.dtype}{a.shape}".encode())
+        digest.update(a.tobytes())
+        return
+    if depth < FINGERPRINT_DEPTH:
+        if isinstance(part, (list, tuple)):
+            digest.update(f"{type(part).__name__}[{len(part)}]".encode())
+            for item in part:
+                _feed(digest, item, depth + 1)
+            return
+        if isinstance(part, dict):
+            digest.update(f"dict[{len(part)}]".encode())
+            for key in sorted(part, key=repr):
+                digest.update(repr(key).encode())
+                _feed(digest, part[key], depth + 1)
+            return
+        code = getattr(part, "__code__", None)
+        if code is not None:  # a function: its name, code, constants and closed-over values
+            digest.update(f"function {getattr(part, '__qualname__', '')}".encode())
+            digest.update(code.co_code)
+            digest.update(repr(code.co_consts).encode())
+            for cell in getattr(part, "__closure__", None) or ():
+                _feed(digest, cell.cell_contents, depth + 1)
+            return
+        if hasattr(part, "__dict__") and not isinstance(part, type):
+            digest.update(f"object {type(part).__qualname__}".encode())
+            _feed(digest, vars(part), depth + 1)
+            return
+    digest.update(repr(part).encode())
 
 
 # --- putting the pieces together ----------------------------------------------------------
@@ -238,21 +290,21 @@ def combine(parts, t, save, n, reduce=None, workers=1) -> EnsembleSolution:
     if len(parts) == 1:
         return replace(parts[0], workers=workers, reduced=reduced)
     grid = t if save == "all" or len(t) == 1 else np.array([t[0], t[-1]])
-    y = None if reduce is not None else np.concatenate([_on_grid(p, grid) for p in parts], axis=1)
+    y = None if reduce is not None else np.concatenate([on_grid(p, grid) for p in parts], axis=1)
     if first_bad is None:
         outcome, message = parts[0].outcome, parts[0].message
     else:
         lost = sum(len(f.indices) for f in failures)
         outcome = first_bad.outcome
-        message = (f"{first_bad.message} [{lost} of {n} trajectories, in "
-                   f"{sum(not p.outcome.success for p in parts)} of {len(parts)} chunks, did not "
-                   "reach t1: see failures; the others ran to the end]")
+        message = (f"{lost} of {n} trajectories, in {sum(not p.outcome.success for p in parts)} "
+                   f"of {len(parts)} chunks, did not reach t1 (see failures); the others did. "
+                   f"The first chunk that failed: {first_bad.message}")
     return EnsembleSolution(t=grid, y=y, nfev=max(p.nfev for p in parts), outcome=outcome,
                             message=message, method=parts[0].method, backend=parts[0].backend,
                             workers=workers, chunks=len(parts), failures=failures, reduced=reduced)
 
 
-def _on_grid(part, grid):
+def on_grid(part, grid):
     """A chunk's states on the stored times ``grid`` of the whole run: as they are if it
     reached ``t1``, else NaN after its last finite step (with ``save="final"``, whose two
     times are ``t0`` and ``t1``, its final states)."""

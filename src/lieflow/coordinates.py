@@ -3,8 +3,8 @@
 RKMK methods solve an ODE for ``u`` in the algebra and map it to the group with a
 coordinate map ``phi``; the algebra ODE is ``u' = dphiinv_u(xi)``. The exponential is
 the default; the Cayley map ``cay(U) = (I - U/2)^{-1} (I + U/2)`` is Engo's cheaper
-choice for quadratic groups (SO(n), SE(n)), needing one linear solve and no
-trigonometry, with the exact inverse derivative
+choice for quadratic groups (SO(n), SE(n)), needing at most one linear solve and no
+trigonometry (a closed form on SO(3)), with the exact inverse derivative
 
 * ``dcayinv_{U,right}(V) = (I - U/2) V (I + U/2)`` (for ``y = cay(u) y0``),
 * ``dcayinv_{U,left}(V)  = (I + U/2) V (I - U/2)`` (for ``y = y0 cay(u)``),
@@ -14,7 +14,6 @@ from differentiating ``cay``: ``d cay = (I - U/2)^{-1} dU (I - U/2)^{-1}``.
 
 from __future__ import annotations
 
-from ._backend import namespace
 from .groups.base import LieGroup
 
 
@@ -40,32 +39,26 @@ class ExpCoordinates:
 
 
 class CayleyCoordinates:
-    """The Cayley map ``(I - U/2)^{-1} (I + U/2)``; only for quadratic groups."""
+    """The Cayley map ``(I - U/2)^{-1} (I + U/2)``; only for quadratic groups. The map and
+    its inverse derivative are the group's (:meth:`~lieflow.groups.base.LieGroup.cayley`,
+    :meth:`~lieflow.groups.base.LieGroup.dcayinv`): a linear solve in general, closed
+    forms on SO(3)."""
 
     name = "cayley"
 
     def mover(self, action, kind):
         """The function ``(u, y) ->`` ``y`` moved by ``cay(u)`` under ``action``."""
-        group = action.group
-        return lambda u, y: action.act(self.map(group, u), y, kind)
+        return action.mover(action.group.cayley, kind)
 
     def exact_dinv(self, group: LieGroup, side: str):
-        """The function ``(u, v) -> dinv(group, u, v, side)``."""
-        return lambda u, v: self.dinv(group, u, v, side)
+        """The function ``(u, v) -> dinv(group, u, v, side)``, resolved once."""
+        return group.dcayinv_function(side)
 
     def map(self, group: LieGroup, u):
-        xp = namespace(u)
-        half = group.hat(u) / 2
-        eye = xp.eye(group.n)
-        return xp.linalg.solve(eye - half, eye + half)
+        return group.cayley(u)
 
     def dinv(self, group: LieGroup, u, v, side: str, order: int | None = None):
-        half, V = group.hat(u) / 2, group.hat(v)
-        xp = namespace(half)
-        eye = xp.eye(group.n)
-        if side == "right":
-            return group.vee((eye - half) @ V @ (eye + half))
-        return group.vee((eye + half) @ V @ (eye - half))
+        return group.dcayinv(u, v, side)
 
 
 COORDINATES = {"exp": ExpCoordinates(), "cayley": CayleyCoordinates()}
@@ -75,9 +68,6 @@ def get_coordinates(name, group: LieGroup):
     """Look up coordinates by name and check that they suit ``group``."""
     if name not in COORDINATES:
         raise ValueError(f"unknown coordinates {name!r}; choose one of {sorted(COORDINATES)}")
-    if name == "cayley" and not group.quadratic:
-        raise ValueError(
-            f"the Cayley map does not take the algebra of {group.name} into the group "
-            "(it needs a quadratic group such as SO(n) or SE(n)); use coordinates='exp'"
-        )
+    if name == "cayley":
+        group.check_cayley()
     return COORDINATES[name]

@@ -47,6 +47,9 @@ def connect(client):
     if not isinstance(client, distributed.Client):
         raise TypeError(f"client must be a dask.distributed.Client or a scheduler address "
                         f"'tcp://host:port'; got {type(client).__name__}")
+    if client.status in ("closing", "closed"):
+        raise ValueError(f"the Dask client is {client.status}: pass an open client (or the "
+                         "scheduler's address)")
     return client, False
 
 
@@ -79,7 +82,6 @@ def executor(client, n, chunk_size=None, retries=2):
 
     if chunk_size is not None:
         chunk_size = check_count(chunk_size, "chunk_size")
-    retries = int(retries)
     client, owned = connect(client)
     workers = threads(client)
     size = chunk_size or max(1, math.ceil(n / (4 * workers)))

@@ -124,17 +124,23 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         :mod:`lieflow.reducers` (moments, extrema, histograms, crossing times). With
         ``save="final"`` the reducer sees the initial and final states only.
     store : str or path-like, optional
-        A folder where each finished chunk is saved (``.npz``); run again with the same
-        ``store`` and the chunks found there are read, not solved (resume an interrupted
-        run). A folder holding another run is refused: one of other initial values,
-        parameters, grid, method, action, coordinates, backend, ``save``, chunk size or
-        reducer (its type and settings). The generator's code is not compared: use a new
-        folder when it changes.
+        A folder (created if missing; ``~`` is expanded) where each chunk that ran to
+        ``t1`` is saved (``.npz``); run again with the same ``store`` and the chunks found
+        there are read, not solved (resume an interrupted run; a chunk whose generator
+        raised is not saved, so it is solved again). A folder holding another run is
+        refused: one of other initial values, parameters, grid, method, action,
+        coordinates, backend, ``save``, chunk size (the default one depends on the number
+        of workers: give ``chunk_size`` to resume with other workers) or reducer (its type
+        and settings, its functions by their code). The generator's code is not compared:
+        use a new folder when it changes. A folder of other files is refused.
     progress : bool
         A progress bar (tqdm) over the chunks.
     retries : int
-        With ``client``: how many times Dask reruns a chunk whose task raised (a chunk on a
-        worker that died is rerun elsewhere by Dask in any case).
+        With ``client``: how many times Dask reruns a chunk whose task raised outside the
+        solve (an import or a pickling error on a worker, say; a chunk on a worker that
+        died is rerun elsewhere by Dask in any case). A generator that raises mid-run is
+        not retried: it ends its chunk, whose trajectories are then in ``failures`` (and,
+        with ``store``, solved again on the next run).
 
     Returns
     -------
@@ -151,8 +157,10 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     that raises ends the chunk it ran in: in one chunk, the result keeps the steps before
     it (the message names the time); in several, the other chunks run to their end, the
     states of that chunk are NaN after its last finite step, and ``failures`` lists its
-    trajectories with the reason (never dropped silently). Reducers summarise the chunks
-    that ran to ``t1``, without their lost trajectories.
+    trajectories with the reason (never dropped silently). Reducers see every trajectory
+    in its place, a lost one as NaN after its last finite step (that of its chunk when the
+    generator raised): :class:`~lieflow.reducers.Moments` and ``Extrema`` leave it out,
+    ``Histogram`` counts it apart, ``Gather`` keeps it as NaN.
     """
     check_not_traced("lf.solve_ensemble", y0s, t_span, h, args)
     backend = resolve_backend(backend, y0s)
@@ -175,6 +183,11 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     kind = _point_kind(action, y0_np, points)
     if check:
         _check_points(action, kind, y0_np, default_tol(y0s) if tol is None else tol)
+    if isinstance(retries, bool) or not isinstance(retries, (int, np.integer)) or retries < 0:
+        raise ValueError(f"retries must be an int >= 0; got {retries!r}")
+    if isinstance(reduce, type):
+        raise TypeError(f"reduce takes a reducer, an instance: {reduce.__name__}(...), not the "
+                        f"class {reduce.__name__}")
     if reduce is not None and not all(callable(getattr(reduce, name, None))
                                       for name in ("chunk", "combine", "finish")):
         raise TypeError("reduce must have the methods chunk(sol, start), combine(a, b) and "
@@ -191,7 +204,7 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
     if client is not None:
         from .distributed import executor  # imports Dask
 
-        execute, workers, size = executor(client, n, chunk_size, retries)
+        execute, workers, size = executor(client, n, chunk_size, int(retries))
     else:
         execute, workers, size = _local_plan(backend, n, len(t) - 1, workers, chunk_size, devices)
         if backend == "jax":
@@ -201,12 +214,11 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
              for a, b in chunking.bounds(n, size)]
     if store is not None:
         # what the store can know of the run: not the generator (give a new folder when
-        # it changes), and the reducer's own functions by name only
-        settings = sorted(vars(reduce).items()) if reduce is not None else []
+        # it changes); the reducer by its type and settings (chunking.fingerprint)
         store = chunking.Store(store, chunking.fingerprint(
             y0_np, *_leaves(args), t, method.name, backend, save, size, args_axis, action,
-            type(coords).__name__, type(reduce).__name__, *(_named(v) for v in settings)))
-    parts = chunking.run(solver, tasks, execute, store, progress)
+            type(coords).__name__, reduce))
+    parts = chunking.run(solver, tasks, execute, store, progress, t)
     return chunking.combine(parts, t, save, n, reduce, workers)
 
 
@@ -233,23 +245,13 @@ def _check_axes(args, axis, n, where="args"):
         for i, (value, ax) in enumerate(zip(args, axis)):
             _check_axes(value, ax, n, f"{where}[{i}]")
         return
-    for leaf in _leaves(args):
+    for name, leaf in _named_leaves(args, where):
         shape = np.shape(leaf)
-        if len(shape) <= axis or shape[axis] != n:
-            raise ValueError(f"{where} has a leaf of shape {shape}: with args_axis={axis} each "
+        if not -len(shape) <= axis < len(shape) or shape[axis] != n:
+            raise ValueError(f"{name} has shape {shape}: with args_axis={axis} each "
                              f"leaf needs one row per trajectory ({n}, the length of y0s) along "
                              f"axis {axis}, or pass args_axis=None to share the parameters "
                              "among all trajectories")
-
-
-def _named(value):
-    """``value`` for a fingerprint: a function by its module and qualified name, an item
-    ``(name, value)`` likewise, anything else as it is."""
-    if isinstance(value, tuple):
-        return tuple(_named(v) for v in value)
-    if callable(value) and hasattr(value, "__qualname__"):
-        return f"{getattr(value, '__module__', '')}.{value.__qualname__}"
-    return value
 
 
 def _local_plan(backend, n, steps, workers, chunk_size, devices):
@@ -303,6 +305,7 @@ def _take(args, axis, index):
         if isinstance(args, (list, tuple)):
             return _rebuild(args, [_take(v, axis, index) for v in args])
         leaf = args if hasattr(args, "shape") else np.asarray(args)
+        axis = axis % leaf.ndim  # a negative axis counts from the end, as in jax.vmap
         return leaf[(slice(None),) * axis + (index,)]
     if isinstance(axis, dict) and isinstance(args, dict):
         return {k: _take(v, axis.get(k), index) for k, v in args.items()}
@@ -317,12 +320,18 @@ def _rebuild(seq, items):
 
 
 def _leaves(args):
-    """The leaves of a pytree of dicts, lists and tuples (the rows check, the store's fingerprint)."""
+    """The leaves of a pytree of dicts, lists and tuples (the store's fingerprint)."""
+    return [leaf for _, leaf in _named_leaves(args)]
+
+
+def _named_leaves(args, where="args"):
+    """``(name, leaf)`` of each leaf of a pytree of dicts, lists and tuples, named by its
+    path (``args['offset']``, ``args[1]``) for messages."""
     if isinstance(args, dict):
-        return [leaf for v in args.values() for leaf in _leaves(v)]
+        return [item for k, v in args.items() for item in _named_leaves(v, f"{where}[{k!r}]")]
     if isinstance(args, (list, tuple)):
-        return [leaf for v in args for leaf in _leaves(v)]
-    return [] if args is None else [args]
+        return [item for i, v in enumerate(args) for item in _named_leaves(v, f"{where}[{i}]")]
+    return [] if args is None else [(where, args)]
 
 
 @dataclass(frozen=True, eq=False)
@@ -368,10 +377,13 @@ class ChunkSolver:
                                   self.coords, self.kind, task.args, self.save, task.start)
         if self.reduce is None:
             return sol
-        # a chunk that ran to t1 is summarised (its lost trajectories, NaN, are left out by
-        # the reducers); one that stopped early (its generator raised) is not
-        partial = self.reduce.chunk(sol, task.start) if chunking.reached(sol, self.t) else None
-        return replace(sol, y=None, reduced=partial)
+        # every trajectory is summarised, in its place: those lost are NaN after their last
+        # finite step, and a chunk that stopped early (its generator raised) is NaN after
+        # its last step, on the whole grid (the reducers leave NaN out, count it apart or
+        # keep it, each as it says)
+        grid = self.t if self.save == "all" or len(self.t) == 1 else self.t[[0, -1]]
+        whole = sol if chunking.reached(sol, grid) else replace(sol, t=grid, y=chunking.on_grid(sol, grid))
+        return replace(sol, y=None, reduced=self.reduce.chunk(whole, task.start))
 
 
 def _point_kind(action, y0s, points):
@@ -462,6 +474,9 @@ def _ensemble_numpy(generator, y0, t, method, action, coords, kind, args, save, 
     ``start``: the index of the batch's first trajectory in the ensemble."""
     n = y0.shape[0]
     system = System(generator, action, coords, batch_shape=(n,), kind=kind, args=args)
+    # a mistake in the generator raises at the first chunk's first call; a later chunk's
+    # failure at its first call is that chunk's (its trajectories' data, not the code)
+    system.first_call_raises = start == 0
     ys, y, f0, done = [y0], y0, None, 0  # done: completed steps
     died = np.full(n, -1)
     outcome, facts = Outcome.NOTHING_TO_DO if len(t) == 1 else Outcome.COMPLETED, {}

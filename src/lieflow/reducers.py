@@ -41,9 +41,10 @@ class QuantityReducer:
     """The base of the reducers of one quantity (the module docstring's ``quantity(t, y)``).
 
     Trajectories lost on the way (NaN after the step where they left the finite numbers,
-    listed in the result's ``failures``) give NaN quantities: :class:`Moments` and
-    :class:`Extrema` leave them out, :class:`Histogram` counts them apart, :class:`Gather`
-    keeps them as NaN.
+    or after the last step of a chunk whose generator raised; listed in the result's
+    ``failures``) give NaN quantities: :class:`Moments` and :class:`Extrema` leave them
+    out, :class:`Histogram` counts them apart, :class:`Gather` keeps them as NaN, in
+    their place.
 
     Parameters
     ----------
@@ -113,7 +114,7 @@ class Extrema(QuantityReducer):
     such, on ties).
 
     ``finish`` gives ``{"min", "argmin", "max", "argmax"}``, each ``(d,)`` (or scalars
-    for a scalar quantity).
+    for a scalar quantity); NaN and index -1 where no trajectory has a finite value.
     """
 
     def chunk(self, sol, start):
@@ -133,7 +134,10 @@ class Extrema(QuantityReducer):
 
     @staticmethod
     def finish(partial):
-        return dict(zip(("min", "argmin", "max", "argmax"), partial))
+        lo, argmin, hi, argmax = partial
+        none = np.isinf(lo)  # no finite value in any piece (only finite ones are taken)
+        return {"min": np.where(none, np.nan, lo)[()], "argmin": np.where(none, -1, argmin)[()],
+                "max": np.where(none, np.nan, hi)[()], "argmax": np.where(none, -1, argmax)[()]}
 
 
 class Histogram(QuantityReducer):

@@ -46,8 +46,11 @@ def _words(seed, start, stop, count, stream):
 
 
 def _per_trajectory(size):
-    size = (size,) if isinstance(size, int) else tuple(size)
-    return size, math.prod(size)
+    """``(shape, count)`` of the numbers of one trajectory; ``size`` an int >= 0 or a tuple of them."""
+    shape = (size,) if isinstance(size, (int, np.integer)) else tuple(size)
+    if any(isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 0 for k in shape):
+        raise ValueError(f"size must be an int >= 0 or a tuple of them; got {size!r}")
+    return tuple(int(k) for k in shape), math.prod(shape)
 
 
 def uniform(seed, start, stop, size=(), stream=0):

@@ -25,6 +25,7 @@ against.
 from __future__ import annotations
 
 import functools
+import math
 
 from fractions import Fraction
 from math import factorial as exact_factorial
@@ -57,6 +58,17 @@ def _oriented(u, side: str):
     raise ValueError(f"side must be 'left' or 'right', got {side!r}")
 
 
+def _sided(right, side: str):
+    """The function ``(u, v) -> right(u, v)`` for ``side="right"`` (the kernel itself),
+    ``right(-u, v)`` for ``"left"`` (:func:`_oriented` resolved once per solve: its tests
+    of the side ran at every stage, S3, timeit, best of 15 interleaved: 4.15 -> 3.97 us a
+    call)."""
+    _oriented(0.0, side)  # checks the side
+    if side == "right":
+        return right
+    return lambda u, v: right(-asarray(u), v)
+
+
 def default_tol(x) -> float:
     """The membership tolerance for a point given as ``x``: 1e-10, or 64 ulps of its float
     type when that is coarser (float32: 7.6e-6), so a rotation stored in float32 passes
@@ -67,23 +79,47 @@ def default_tol(x) -> float:
 
 
 
-def _shape_checked(kernel, name, kind):
-    """``kernel`` (a group's ``exp``, ``hat`` or ``log``) refusing an argument whose trailing
-    axes are not one algebra vector (``kind="vector"``: ``(dim,)``) or one element
-    (``"point"``: ``point_shape``), with a ``ValueError`` that names both shapes (else the
-    components of a wrong shape fail somewhere inside, or give a wrong result quietly)."""
+#: The public maps whose leading arguments are checked for shape (:func:`_shape_checked`),
+#: and what each argument is: one algebra vector ``(..., dim)`` or one element
+#: ``(..., *point_shape)``.
+SHAPE_CHECKED = {"exp": ("vector",), "hat": ("vector",), "log": ("point",),
+                 "inverse": ("point",), "project": ("point",), "Ad": ("point", "vector"),
+                 "bracket": ("vector", "vector"), "dexp": ("vector", "vector"),
+                 "dexpinv": ("vector", "vector")}
+
+
+def _shape_checked(kernel, name, kinds):
+    """``kernel`` (a group's public map ``name``) refusing a leading argument whose trailing
+    axes are not what ``kinds`` says: one algebra vector (``"vector"``: ``(dim,)``) or one
+    element (``"point"``: ``point_shape``), with a ``ValueError`` that names both shapes
+    (else the components of a wrong shape fail somewhere inside with an unrelated error,
+    or give a wrong result quietly)."""
 
     @functools.wraps(kernel)
-    def checked(self, x):
-        shape = np.shape(x)
-        want = (self.dim,) if kind == "vector" else self.point_shape
-        if shape[len(shape) - len(want):] != want:
-            what = "algebra vectors" if kind == "vector" else "elements"
-            raise ValueError(f"{self.name}.{name} takes {what} of shape (..., "
-                             f"{', '.join(map(str, want))}); got shape {shape}")
-        return kernel(self, x)
+    def checked(self, *args, **kwargs):
+        # the kernels call each other through these maps, so the check is kept cheap: the
+        # array's own shape (NumPy's, JAX's; np.shape costs 0.4 us), one slice, one comparison
+        for position, (x, kind) in enumerate(zip(args, kinds)):
+            shape = getattr(x, "shape", None)
+            if shape is None:  # a list, a number
+                shape = np.shape(x)
+            want = (self.dim,) if kind == "vector" else self.point_shape
+            if shape[-len(want):] != want:
+                what = "algebra vectors" if kind == "vector" else "elements"
+                which = f"argument {position + 1} of " if len(kinds) > 1 else ""
+                raise ValueError(f"{which}{self.name}.{name} takes {what} of shape (..., "
+                                 f"{', '.join(map(str, want))}); got shape {shape}")
+        return kernel(self, *args, **kwargs)
 
     return checked
+
+
+def _check_order(order):
+    """``order`` of a truncated series: None (exact) or an int ``>= 0``."""
+    if order is not None and (isinstance(order, bool) or not isinstance(order, (int, np.integer))
+                              or order < 0):
+        raise ValueError(f"order must be None (the exact map) or an int >= 0 (the highest "
+                         f"power of ad_u kept); got {order!r}")
 
 
 class LieGroup:
@@ -118,10 +154,10 @@ class LieGroup:
 
     def __init_subclass__(cls, **kwargs):
         super().__init_subclass__(**kwargs)
-        # the shape of the argument of the public maps, checked once for every group
-        for name, kind in (("exp", "vector"), ("hat", "vector"), ("log", "point")):
+        # the shapes of the arguments of the public maps, checked once for every group
+        for name, kinds in SHAPE_CHECKED.items():
             if name in cls.__dict__:
-                setattr(cls, name, _shape_checked(cls.__dict__[name], name, kind))
+                setattr(cls, name, _shape_checked(cls.__dict__[name], name, kinds))
 
     # --- required -------------------------------------------------------------
     def hat(self, v):
@@ -223,20 +259,29 @@ class LieGroup:
         """Raise ``ValueError`` naming the first defect of ``g`` above ``tol`` (default:
         :func:`default_tol` of ``g``: 1e-10, or 64 ulps of a coarser float type)."""
         tol = default_tol(g) if tol is None else tol
-        g = np.asarray(g, dtype=float)
+        if not (isinstance(tol, (int, float, np.integer, np.floating)) and 0 <= tol < math.inf):
+            raise ValueError(f"tol must be a finite number >= 0; got {tol!r}")
+        g = asarray(g, np)
         k = len(self.point_shape)
         if g.shape[g.ndim - k:] != self.point_shape:
             raise ValueError(f"{self.name} elements have shape {self.point_shape}; got shape "
                              f"{g.shape}")
         if not np.all(np.isfinite(g)):
             raise ValueError(f"{self.name} element contains NaN or inf")
+        if g.size == 0:  # an empty batch: nothing to check
+            return
         for label, value in self.defects(g).items():
+            value = np.asarray(value)
             worst = float(np.max(value))
             if worst > tol:
+                index = tuple(int(i) for i in np.unravel_index(int(np.argmax(value)), value.shape))
+                where = f" at index {index[0] if len(index) == 1 else index} of the batch" \
+                    if index else ""
+                G = f"lf.{self.symbol}" if self.symbol else "G"
                 raise ValueError(
-                    f"not an element of {self.name}: {label} = {worst:.3g} > tol = {tol:g}; "
-                    f"{'lf.' + self.symbol if self.symbol else 'G'}.project(g) gives the nearest "
-                    "element, or pass check=False"
+                    f"not an element of {self.name}: {label} = {worst:.3g} > tol = {tol:g}"
+                    f"{where}; {G}.project(g) gives the nearest element (the solvers skip this "
+                    "test with check=False)"
                 )
 
     def is_member(self, g, tol: float | None = None) -> bool:
@@ -277,6 +322,7 @@ class LieGroup:
     # --- derivative of exp ----------------------------------------------------
     def dexp(self, u, v, side: str = "left", order: int | None = None):
         """``dexp_{u,side}(v)`` (module docstring); ``order`` truncates the series at ``ad_u^order``."""
+        _check_order(order)
         u = _oriented(u, side)
         if order is not None:
             return self._series(u, v, dexp_coefficients(order + 1), order + 1)
@@ -286,23 +332,61 @@ class LieGroup:
         """``dexpinv_{u,side}(v)``, the inverse of :meth:`dexp`.
 
         ``order`` keeps the Bernoulli series up to ``ad_u^order`` (RKMK of order p needs
-        ``order >= p - 2``, REFERENCES 1.2); ``None`` gives the exact value.
+        ``order >= p - 2``, REFERENCES 1.2); ``None`` gives the exact value, which exists
+        where ``dexp_u`` is invertible: for the rotation groups ``|u| < 2 pi`` (the closed
+        forms have poles at ``2 pi k`` and grow without bound near them; the generic series
+        refuses ``||ad_u|| >= 2 pi``).
         """
+        _check_order(order)
         u = _oriented(u, side)
         if order is not None:
             return self._series(u, v, bernoulli_coefficients(order + 1), order + 1)
         return self._dexpinv_right(u, v)
 
+    # --- the Cayley map (quadratic groups: lieflow.coordinates.CayleyCoordinates) -------
+    # cay(U) = (I - U/2)^{-1} (I + U/2), U = hat(u), maps the algebra of a group that
+    # preserves a quadratic form into the group. Differentiating it, d cay = (I - U/2)^{-1}
+    # dU (I - U/2)^{-1}, gives the exact inverse derivatives dcayinv_{u,right}(v) =
+    # vee((I - U/2) V (I + U/2)) (for y = cay(u) y0) and dcayinv_{u,left}(v) =
+    # vee((I + U/2) V (I - U/2)) (for y = y0 cay(u)), the right one at -u. The generic
+    # kernels below are one linear solve and two matrix products; a group with closed
+    # forms overrides ``cayley`` and ``_dcayinv_right``.
+
+    def check_cayley(self):
+        """Raise ``ValueError`` unless the Cayley map takes this group's algebra into it."""
+        if not self.quadratic:
+            raise ValueError(
+                f"the Cayley map does not take the algebra of {self.name} into the group "
+                "(it needs a quadratic group such as SO(n) or SE(n)); use coordinates='exp'")
+
+    def cayley(self, u):
+        """The Cayley map ``(I - U/2)^{-1} (I + U/2)``, ``(..., dim) -> (..., n, n)``."""
+        self.check_cayley()
+        xp = namespace(u)
+        half = self.hat(u) / 2
+        eye = xp.eye(self.n)
+        return xp.linalg.solve(eye - half, eye + half)
+
+    def dcayinv(self, u, v, side: str = "left"):
+        """``dcayinv_{u,side}(v)``: the algebra vector ``u'`` for which ``cay(u(t))`` moves
+        at the trivialised velocity ``v`` (see above), ``(..., dim)`` each."""
+        return self._dcayinv_right(_oriented(u, side), v)
+
+    def dcayinv_function(self, side: str = "left"):
+        """The function ``(u, v) -> dcayinv(u, v, side)``, resolved once per solve."""
+        return _sided(self._dcayinv_right, side)
+
+    def _dcayinv_right(self, u, v):
+        self.check_cayley()
+        xp = namespace(u, v)
+        half, V = self.hat(u) / 2, self.hat(v)
+        eye = xp.eye(self.n)
+        return self.vee((eye - half) @ V @ (eye + half))
+
     def dexpinv_function(self, side: str = "left"):
         """The function ``(u, v) -> dexpinv(u, v, side)`` (exact), resolved once per solve
         (:class:`~lieflow.methods.System`): the kernel itself for ``side="right"``."""
-        _oriented(0.0, side)  # checks the side
-        right = self._dexpinv_right
-        if side == "right":
-            return right
-        # _oriented(u, "left") without its tests of the side, which ran at every stage
-        # (S3, timeit, best of 15 interleaved: 4.15 -> 3.97 us a call)
-        return lambda u, v: right(-asarray(u), v)
+        return _sided(self._dexpinv_right, side)
 
     def _dexp_right(self, u, v):
         return self._series(u, v, dexp_coefficients(MAX_SERIES_TERMS), None)
@@ -368,3 +452,9 @@ class LieGroup:
 def dexp_coefficients(n_terms: int) -> np.ndarray:
     """``1 / (k+1)!`` for ``k = 0 .. n_terms-1``."""
     return 1.0 / factorial(np.arange(n_terms) + 1)
+
+
+# the generic maps of LieGroup itself, which every group that does not override them inherits
+for _name, _kinds in SHAPE_CHECKED.items():
+    setattr(LieGroup, _name, _shape_checked(LieGroup.__dict__[_name], _name, _kinds))
+del _name, _kinds

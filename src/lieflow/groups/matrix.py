@@ -10,6 +10,7 @@ reference every closed form is tested against, and it works for any matrix group
 from __future__ import annotations
 
 import itertools
+import warnings
 
 import numpy as np
 import scipy.linalg
@@ -35,6 +36,9 @@ class MatrixGroup(LieGroup):
     projection : callable, optional
         ``g -> nearest element`` (:meth:`project`); without one, only invertible
         matrices are required (GL) and ``project`` returns ``g``.
+    logarithm : callable, optional
+        ``(n, n) -> (n, n)``, the logarithm of one element (:meth:`log`); without one,
+        ``scipy.linalg.logm``, refused (``ValueError``) where it is not real.
     exact_dexpinv : bool
         If False (the default), integrators of order ``p`` truncate the ``dexpinv``
         series at ``ad_u^(p-2)`` (enough for order ``p``, REFERENCES 1.2) instead of
@@ -44,7 +48,7 @@ class MatrixGroup(LieGroup):
     traceable = False  # scipy.linalg.expm and logm, NumPy only
 
     def __init__(self, basis, name="G", defects=None, quadratic=False, exact_dexpinv=False,
-                 projection=None):
+                 projection=None, logarithm=None):
         basis = np.asarray(basis, dtype=float)
         if basis.ndim != 3 or basis.shape[1] != basis.shape[2]:
             raise ValueError(f"basis must have shape (dim, n, n); got {basis.shape}")
@@ -57,6 +61,7 @@ class MatrixGroup(LieGroup):
         self.name = name
         self._defects = defects
         self._projection = projection
+        self._logarithm = logarithm
         self.quadratic = quadratic
         self.exact_dexpinv = exact_dexpinv
         C = np.empty((self.dim, self.dim, self.dim))
@@ -78,10 +83,23 @@ class MatrixGroup(LieGroup):
         return _batched(scipy.linalg.expm, self.hat(v))
 
     def log(self, g):
-        def principal_log(m):
-            return np.real(scipy.linalg.logm(m))
+        logarithm = self._logarithm or self._principal_log
+        return self.vee(_batched(logarithm, np.asarray(g, dtype=float)))
 
-        return self.vee(_batched(principal_log, np.asarray(g, dtype=float)))
+    def _principal_log(self, m):
+        """``scipy.linalg.logm(m)`` when it is real; else (an eigenvalue on the negative real
+        axis, where the principal logarithm is complex or not unique) a ``ValueError``."""
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)  # logm's accuracy estimate
+            L = scipy.linalg.logm(m)
+        if np.iscomplexobj(L):
+            if np.abs(L.imag).max() > 1e-10 * max(1.0, np.abs(L.real).max()):
+                raise ValueError(
+                    f"{self.name}.log: this element has no real principal logarithm (an "
+                    "eigenvalue lies on the negative real axis, e.g. a rotation by pi or -I): "
+                    "lieflow's log is the principal branch")
+            L = L.real
+        return L
 
     def ad(self, u):
         # ad(u)[k, j] = sum_i u_i C[i, j, k]
@@ -115,7 +133,9 @@ def _unit(n, i, j):
 def GL(n: int) -> MatrixGroup:
     """General linear group ``GL(n)``; algebra basis ``E_ij`` in row-major order."""
     basis = [_unit(n, i, j) for i in range(n) for j in range(n)]
-    return MatrixGroup(basis, name=f"GL({n})")
+    group = MatrixGroup(basis, name=f"GL({n})")
+    group.symbol = f"GL({n})"
+    return group
 
 
 def _unit_determinant(g):
@@ -139,15 +159,19 @@ def SO(n: int) -> MatrixGroup:
                  _unit(3, 1, 0) - _unit(3, 0, 1)]
     else:
         basis = [_unit(n, j, i) - _unit(n, i, j) for i in range(n) for j in range(i + 1, n)]
-    return MatrixGroup(basis, name=f"SO({n})", defects=orthogonality_defects, quadratic=True,
-                       projection=nearest_rotation)
+    group = MatrixGroup(basis, name=f"SO({n})", defects=orthogonality_defects, quadratic=True,
+                        projection=nearest_rotation, logarithm=rotation_logarithm)
+    group.symbol = f"SO({n})"
+    return group
 
 
 def SL(n: int) -> MatrixGroup:
     """Special linear group ``SL(n)``: off-diagonal ``E_ij`` then ``E_ii - E_nn``."""
     basis = [_unit(n, i, j) for i in range(n) for j in range(n) if i != j]
     basis += [_unit(n, i, i) - _unit(n, n - 1, n - 1) for i in range(n - 1)]
-    return MatrixGroup(basis, name=f"SL({n})", defects=_det_defect, projection=_unit_determinant)
+    group = MatrixGroup(basis, name=f"SL({n})", defects=_det_defect, projection=_unit_determinant)
+    group.symbol = f"SL({n})"
+    return group
 
 
 def nearest_rotation(R):
@@ -159,6 +183,39 @@ def nearest_rotation(R):
     d = np.sign(np.linalg.det(U @ Vt))
     U = np.concatenate([U[..., :-1], U[..., -1:] * d[..., None, None]], axis=-1)
     return U @ Vt
+
+
+def rotation_logarithm(R):
+    """A real logarithm ``L`` (skew-symmetric) of one rotation ``R`` ``(n, n)``, with
+    ``exp(L) = R`` and every rotation angle in ``[-pi, pi]``, also at angle pi, where
+    ``logm`` is complex and loses accuracy nearby (3.7e-9 at ``pi - 1e-12``).
+
+    From the real Schur form ``R = Z T Z^T`` (Golub & Van Loan, *Matrix Computations*,
+    7.4.1): ``R`` is normal, so ``T`` is block diagonal up to round-off, with ``2 x 2``
+    rotations by ``phi = atan2(sin, cos)`` (logarithm ``phi [[0, -1], [1, 0]]``) and
+    ``1 x 1`` blocks ``+1`` (logarithm 0) or ``-1``, which come in pairs when ``det R =
+    1``; each pair is a rotation by pi in the plane of its two Schur vectors.
+    """
+    T, Z = scipy.linalg.schur(R, output="real")
+    n = len(T)
+    logT = np.zeros((n, n))
+    half_turns, i = [], 0
+    while i < n:
+        if i + 1 < n and abs(T[i + 1, i]) > 0.0:  # a 2 x 2 block
+            phi = np.arctan2(0.5 * (T[i + 1, i] - T[i, i + 1]), 0.5 * (T[i, i] + T[i + 1, i + 1]))
+            logT[i + 1, i], logT[i, i + 1] = phi, -phi
+            i += 2
+            continue
+        if T[i, i] < 0.0:
+            half_turns.append(i)
+        i += 1
+    if len(half_turns) % 2:
+        raise ValueError("SO(n).log: det(R) = -1 (an odd number of eigenvalues -1): R is not "
+                         "a rotation; SO(n).project(R) gives the nearest rotation")
+    for a, b in zip(half_turns[::2], half_turns[1::2]):
+        logT[b, a], logT[a, b] = np.pi, -np.pi
+    L = Z @ logT @ Z.T
+    return 0.5 * (L - L.T)  # skew-symmetric to round-off: make it exactly so
 
 
 def orthogonality_defects(R):

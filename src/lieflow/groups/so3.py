@@ -63,11 +63,25 @@ def hat_components(w):
 
 def exp_components(w):
     """The entries of ``exp(w) = I + s W + a W^2`` row by row, ``s = sin t/t``,
-    ``a = (1-cos t)/t^2``, ``t = |w|``, through ``W^2 = w w^T - t^2 I``."""
+    ``a = (1-cos t)/t^2``, ``t = |w|``."""
+    t2 = dot_components(w, w)
+    return quadratic_components(w, t2, *angle_coefficients(t2)[:2])
+
+
+def cayley_components(w):
+    """The entries of the Cayley map ``(I - W/2)^{-1} (I + W/2) = I + c W + (c/2) W^2``
+    row by row, ``c = 4 / (4 + t^2)``, ``t = |w|``: ``(I - W/2)^{-1} = I + (c/2) W +
+    (c/4) W^2`` (multiply out with ``W^3 = -t^2 W``), and ``cay = 2 (I - W/2)^{-1} - I``."""
+    t2 = dot_components(w, w)
+    c = 4.0 / (4.0 + t2)
+    return quadratic_components(w, t2, c, 0.5 * c)
+
+
+def quadratic_components(w, t2, s, a):
+    """The entries of ``I + s W + a W^2`` row by row (``W = hat(w)``, ``t2 = |w|^2``),
+    through ``W^2 = w w^T - t^2 I``: the shape of ``exp(w)`` and of ``cay(w)``."""
     x, y, z = w
-    t2 = x * x + y * y + z * z
-    s, a = angle_coefficients(t2)[:2]
-    c = 1.0 - a * t2  # cos t
+    c = 1.0 - a * t2  # I + a W^2 = c I + a w w^T (c = cos t for exp)
     ax, ay, az = a * x, a * y, a * z
     sx, sy, sz = s * x, s * y, s * z
     axy, axz, ayz = ax * y, ax * z, ay * z
@@ -181,6 +195,11 @@ def _one_element(u, g):
     return u.ndim == 1 and g.ndim == 2 and u.dtype.char == "d"
 
 
+def _cayley_matrix(u):
+    """``cay(u)`` ``(3, 3)`` of one float64 vector ``u`` ``(3,)`` on floats (as :func:`_exp_matrix`)."""
+    return np.array(cayley_components(u.tolist())).reshape(3, 3)
+
+
 def _exp_matrix(u):
     """``exp(u)`` ``(3, 3)`` of one float64 vector ``u`` ``(3,)``: :meth:`_SO3.exp`'s float
     path without its dispatch.
@@ -193,6 +212,17 @@ def _exp_matrix(u):
     before in the same run, the same states bit for bit.
     """
     return np.array(exp_components(u.tolist())).reshape(3, 3)
+
+
+def on_vector_pairs(kernel, u, v):
+    """``kernel`` (on components, ``(u, v) -> w``) on arrays ``(..., 3)``: for one float64
+    vector each (every unbatched RKMK stage) the float path, decided in one test, without
+    the dispatch of ``kernel_namespace``, ``components`` and ``assemble``."""
+    if (type(u) is np.ndarray and type(v) is np.ndarray and u.ndim == v.ndim == 1
+            and u.dtype.char == v.dtype.char == "d"):
+        return np.array(kernel(u.tolist(), v.tolist()))
+    xp = kernel_namespace(u, v)
+    return assemble(kernel(components(u, xp), components(v, xp)), xp)
 
 
 class RotationAlgebra(LieGroup):
@@ -231,14 +261,7 @@ class RotationAlgebra(LieGroup):
         return assemble(self.dexp_right_components(components(u, xp), components(v, xp)), xp)
 
     def _dexpinv_right(self, u, v):
-        if (type(u) is np.ndarray and type(v) is np.ndarray and u.ndim == v.ndim == 1
-                and u.dtype.char == v.dtype.char == "d"):
-            # one vector each (every unbatched RKMK stage): the float path of the kernel,
-            # decided in one test, without the dispatch of kernel_namespace, components
-            # and assemble
-            return np.array(self.dexpinv_right_components(u.tolist(), v.tolist()))
-        xp = kernel_namespace(u, v)
-        return assemble(self.dexpinv_right_components(components(u, xp), components(v, xp)), xp)
+        return on_vector_pairs(self.dexpinv_right_components, u, v)
 
     def dexp_right_derivative_components(self, w, dw, y):
         """:meth:`dexp_right_derivative` on components (:func:`dexp_derivative_components`
@@ -326,6 +349,24 @@ class _SO3(RotationAlgebra):
     def exp(self, w):
         xp = kernel_namespace(w)
         return assemble(exp_components(components(w, xp)), xp, (3, 3))
+
+    def cayley(self, w):
+        """``(I - W/2)^{-1} (I + W/2) = I + c W + (c/2) W^2``, ``c = 4 / (4 + |w|^2)``
+        (:func:`cayley_components`): no linear solve, no trigonometry."""
+        if type(w) is np.ndarray and w.shape == (3,) and w.dtype.char == "d":
+            return _cayley_matrix(w)
+        xp = kernel_namespace(w)
+        return assemble(cayley_components(components(w, xp)), xp, (3, 3))
+
+    def dcayinv_right_components(self, u, v):
+        """``dcayinv_{u,right}(v) = vee((I - U/2) V (I + U/2)) = v - u x v / 2 + (u . v) u / 4``
+        on components (``U V U = -(u . v) U`` in so(3))."""
+        uv = cross_components(u, v)
+        k = 0.25 * dot_components(u, v)
+        return [v[i] - 0.5 * uv[i] + k * u[i] for i in range(3)]
+
+    def _dcayinv_right(self, u, v):
+        return on_vector_pairs(self.dcayinv_right_components, u, v)
 
     # On JAX, exp(u) g and g exp(u) are written entrywise (Rodrigues' formula on each column
     # or row of g), which XLA fuses into one kernel with the coefficients' arithmetic; the

@@ -120,6 +120,10 @@ class System:
         self.xi_shape = tuple(batch_shape) + (self.group.dim,)
         self.kind = kind
         self.nfev = 0
+        #: whether a failure at the generator's first call raises, as a mistake in it (a
+        #: signature, a shape); False for the later chunks of an ensemble, whose first call
+        #: is not the user's first (there, a failure is that chunk's)
+        self.first_call_raises = True
         #: how a mistake at the first call says the generator is called (None: the usual)
         self.call = None if args is None else (
             "generator(t, y, args) with args passed on as one object (not unpacked into "
@@ -153,22 +157,27 @@ class System:
             if type(xi) is not np.ndarray or xi.dtype.char != "d":  # else as it is (no copy)
                 xi = np.asarray(xi, dtype=float)
         except GeneratorError as err:  # already names the time and the cause (a wrapped accel)
-            if self.nfev == 1:
+            if self._mistake():
                 raise err.as_mistake(np.shape(y), self.call) from err
             raise
         except Exception as err:  # the user's code failed
             failure = GeneratorError(Outcome.GENERATOR_RAISED, who="generator", t=float(t),
                                      error=f"{type(err).__name__}: {err}")
-            raise (failure.as_mistake(np.shape(y), self.call) if self.nfev == 1 else failure) from err
+            raise (failure.as_mistake(np.shape(y), self.call) if self._mistake() else failure) from err
         if xi.shape != self.xi_shape:
             if xi.size == np.prod(self.xi_shape, dtype=int) and xi.ndim <= 1:
                 return xi.reshape(self.xi_shape)
             failure = GeneratorError(Outcome.GENERATOR_SHAPE, who="generator", t=float(t),
                                      shape=xi.shape, group=self.group.name, expected=self.xi_shape)
-            if self.nfev == 1:
+            if self._mistake():
                 raise failure.as_mistake(np.shape(y), self.call)
             raise failure
         return xi
+
+    def _mistake(self) -> bool:
+        """Whether a failure of the call just made is a mistake in the generator (its first
+        call, where that raises: :attr:`first_call_raises`)."""
+        return self.nfev == 1 and self.first_call_raises
 
     def first(self, t, y, f0=None):
         """The generator at the step's start: ``f0`` when the driver knows it, else ``f(t, y)``."""
