@@ -5,6 +5,7 @@ import contextlib
 import csv
 import io
 import json
+import os
 import subprocess
 import sys
 
@@ -202,6 +203,14 @@ def test_methods_lists_every_method(capsys):
     # an output folder that is a file, or below one
     ["figure1", "--quick", "--out", __file__],
     ["convergence", "example23", "--out", __file__ + "/sub"],
+    # a folder that cannot be created or written, a figure file that is a folder or lies
+    # below a file, options of --monte-carlo without it
+    ["convergence", "pendulum", "--out", "/proc/lieflow-out"],
+    ["simulate", "pendulum", "--plot", "/proc/x.png"],
+    ["simulate", "pendulum", "--plot", os.path.dirname(__file__)],
+    ["simulate", "pendulum", "--plot", __file__ + "/x.png"],
+    ["simulate", "pendulum", "--workers", "2"],
+    ["simulate", "multirotor", "--monte-carlo", "2", "--workers", "0"],
 ])
 def test_bad_options_give_one_line_and_status_2(argv, capsys):
     with pytest.raises(SystemExit) as exc:

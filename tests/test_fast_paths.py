@@ -200,6 +200,8 @@ def test_one_point_dexpinv_equals_the_batched_kernel(case, side):
             assert_close(G.left_exp(scale * u[i], g := G.exp(xi[i])),
                          G.left_exp(scale * u[i:i + 1], g[None])[0])
             assert_close(G.right_exp(g, scale * u[i]), G.right_exp(g[None], scale * u[i:i + 1])[0])
+            # hat (the error norms' velocities): the same entries, bit for bit
+            np.testing.assert_array_equal(G.hat(scale * xi[i]), G.hat(scale * xi[i:i + 1])[0])
 
 
 def test_all_finite_is_isfinite_all():

@@ -311,3 +311,41 @@ def test_group_inputs_that_are_refused_not_quietly_changed():
         SO3.check(batch)
     with pytest.raises(ValueError, match=r"lf\.SL\(2\)\.project\(g\)"):
         lf.SL(2).check(2 * np.eye(2))
+
+
+def test_loop_options_are_positive_ints():
+    for options in (dict(buffer=0), dict(buffer=2.5), dict(unroll=0), dict(unroll=-2)):
+        name = next(iter(options))
+        with pytest.raises(ValueError, match=f"{name} must be a positive int"):
+            lf.solve(spin, np.eye(3), (0, 1), method="rkmk45", action=ACTION, **options)
+
+
+def test_an_unreachable_scheduler_is_named(monkeypatch):
+    pytest.importorskip("dask.distributed")
+    from lieflow import distributed
+
+    monkeypatch.setattr(distributed, "CONNECT_TIMEOUT", 2)
+    with pytest.raises(ValueError, match="cannot reach a Dask scheduler at 'tcp://127.0.0.1:9'"):
+        distributed.connect("tcp://127.0.0.1:9")
+
+
+def test_float32_warns_of_an_rtol_it_cannot_resolve():
+    # in a process of its own: JAX's x64 off, so the compiled path computes in float32
+    pytest.importorskip("jax")
+    code = (
+        "import warnings, jax.numpy as jnp, lieflow as lf\n"
+        "from lieflow.examples import example23 as ex\n"
+        "y0 = jnp.asarray(ex.Y0)\n"
+        "with warnings.catch_warnings(record=True) as caught:\n"
+        "    warnings.simplefilter('always')\n"
+        "    lf.solve(ex.generator, y0, (0.0, 0.1), action=ex.ACTION, method='rkmk45', rtol=1e-10,"
+        " atol=1e-10)\n"
+        "    lf.solve(ex.generator, y0, (0.0, 0.1), action=ex.ACTION, method='rkmk45')\n"
+        "print('|'.join(str(w.message) for w in caught))\n")
+    env = dict(os.environ, JAX_ENABLE_X64="0", JAX_PLATFORMS="cpu")
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr
+    messages = out.stdout.strip().split("|")
+    # one warning, of the tight rtol; the default rtol (1e-6) is not warned of
+    assert len(messages) == 1 and "rtol = 1e-10 is below what float32 resolves" in messages[0]

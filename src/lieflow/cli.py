@@ -21,6 +21,7 @@ import argparse
 import math
 import os
 import sys
+import tempfile
 from pathlib import Path
 
 from . import __version__
@@ -58,8 +59,8 @@ def _positive(text: str) -> float:
 
 
 def _folder(text: str) -> str:
-    """argparse type: a folder to write into (created if missing), not an existing file or
-    a path through one, checked before anything is computed."""
+    """argparse type: a folder to write into, not an existing file or a path through one;
+    created (if missing) and tried for writing before anything is computed."""
     path = Path(text)
     for part in (path, *path.parents):
         if part.exists():
@@ -67,17 +68,42 @@ def _folder(text: str) -> str:
                 raise argparse.ArgumentTypeError(f"{text!r} is not a folder ({str(part)!r} is a "
                                                  "file)")
             break
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        tempfile.TemporaryFile(dir=path).close()
+    except OSError as err:
+        raise argparse.ArgumentTypeError(f"cannot write into the folder {text!r}: "
+                                         f"{err.strerror or err}") from None
     return text
 
 
+def _try_writing(path: Path) -> None:
+    """Create ``path`` (a file that did not exist) and remove it: ``OSError`` where this
+    process cannot write there."""
+    with open(path, "x"):
+        pass
+    path.unlink()
+
+
 def _figure_file(text: str) -> str:
-    """argparse type: a file a figure can be written to (its folder exists; its suffix, if
-    any, one of matplotlib's formats), checked before anything is computed."""
+    """argparse type: a file a figure can be written to (its folder exists and may be
+    written into; not a folder; its suffix, if any, one of matplotlib's formats), checked
+    before anything is computed."""
     path = Path(text)
     folder = path.parent if str(path.parent) else Path(".")
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is a folder; give the figure's file name "
+                                         "(e.g. run.png)")
+    if folder.exists() and not folder.is_dir():
+        raise argparse.ArgumentTypeError(f"{str(folder)!r} in {text!r} is a file, not a folder")
     if not folder.is_dir():
         raise argparse.ArgumentTypeError(f"the folder {str(folder)!r} of {text!r} does not exist "
                                          "(create it first)")
+    if not path.exists():
+        try:
+            _try_writing(path)
+        except OSError as err:
+            raise argparse.ArgumentTypeError(f"cannot write {text!r}: {err.strerror or err}") from None
     if path.suffix:
         try:
             from matplotlib.backend_bases import FigureCanvasBase
@@ -132,6 +158,13 @@ def _cmd_convergence(args) -> None:
 
 def _cmd_simulate(args) -> None:
     options = {"t1": args.t1, "method": args.method, "h": args.h, "plot": args.plot}
+    if args.monte_carlo is None:
+        given = [f"--{name}" for name in ("workers", "scheduler") if getattr(args, name) is not None]
+        if given:
+            raise ValueError(f"{' and '.join(given)} {'go' if len(given) > 1 else 'goes'} with "
+                             "--monte-carlo N")
+    if args.workers is not None and args.workers < 1:
+        raise ValueError(f"--workers must be a positive int; got {args.workers}")
     if args.monte_carlo is not None:
         if args.example not in MONTE_CARLO:
             raise ValueError(f"--monte-carlo is a study of {', '.join(MONTE_CARLO)}, not of "

@@ -21,6 +21,8 @@ generator that is not gets a :class:`TypeError` saying so.
 
 from __future__ import annotations
 
+import warnings
+
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -126,7 +128,8 @@ def integrate(generator, y0, t0, t1, n_steps, method="rkmk4", action=None, coord
     check_callable(generator, "generator", "generator(t, y)")
     y0 = rt.float_array(y0)
     t = equal_steps(t0, t1, n_steps, rt.load().numpy)
-    key = (generator, method, action, coords, action.point_kind(y0), int(unroll), False, False)
+    key = (generator, method, action, coords, action.point_kind(y0), check_count(unroll, "unroll"),
+           False, False)
     if traced(y0, t0, t1, args):  # inside the user's jit, vmap or grad: the full kernels
         return rt.cached(compiled_march, *key)(y0, t, args).final
     # called as it is: the series-only kernels first (lieflow.jax_runtime.speculate)
@@ -149,6 +152,12 @@ class Steps(NamedTuple):
     failure: StepFailure | None
 
 
+#: The smallest ``rtol``, in ulps of the state's float type, that the compiled path takes
+#: without a warning: in float32 (JAX's x64 off) 9.5e-7, so the default 1e-6 passes and
+#: 1e-10 (whose steps were 17 times as many for a larger error, Example 23) does not.
+RTOL_ULPS = 8
+
+
 def solve_compiled(problem, unroll=1, buffer=1024) -> Solution:
     """:func:`lieflow.solve` of ``problem`` (an :class:`~lieflow.problem.InitialValueProblem`)
     on the compiled path.
@@ -169,6 +178,11 @@ def solve_compiled(problem, unroll=1, buffer=1024) -> Solution:
         return Recorder(problem, problem.system()).solution(Outcome.NOTHING_TO_DO, {}, 0,
                                                             asarray=rt.device_array)
     if problem.adaptive:
+        floor = RTOL_ULPS * float(rt.load().numpy.finfo(y0.dtype).eps)
+        if problem.control.rtol < floor:  # as SciPy warns of an rtol below 100 eps
+            warnings.warn(f"rtol = {problem.control.rtol:g} is below what {y0.dtype} resolves "
+                          f"({RTOL_ULPS} ulps: {floor:.1e}); the steps shrink without gaining "
+                          "accuracy" + rt.precision_note(y0), stacklevel=3)
         steps = adaptive_steps(problem, y0, int(buffer))
     else:
         steps = _cut_at_nonfinite(problem, *fixed_steps(problem, y0, int(unroll)))

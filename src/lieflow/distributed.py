@@ -24,6 +24,9 @@ from __future__ import annotations
 
 import math
 
+#: Seconds to wait for a scheduler given by its address (Dask's default is 30).
+CONNECT_TIMEOUT = 10
+
 #: What installs Dask, named in the error when it is missing.
 DASK_EXTRA = "pip install 'lieflow[dask]'  (or pip install 'dask[distributed]')"
 
@@ -43,7 +46,13 @@ def connect(client):
     scheduler at the address ``client`` (``owned``: lieflow closes it when done)."""
     distributed = _dask()
     if isinstance(client, str):
-        return distributed.Client(client, set_as_default=False), True
+        try:
+            return distributed.Client(client, set_as_default=False,
+                                      timeout=CONNECT_TIMEOUT), True
+        except (OSError, TimeoutError) as err:
+            raise ValueError(f"cannot reach a Dask scheduler at {client!r} within "
+                             f"{CONNECT_TIMEOUT} s ({type(err).__name__}): check the address "
+                             "(tcp://host:port) and that the scheduler runs") from None
     if not isinstance(client, distributed.Client):
         raise TypeError(f"client must be a dask.distributed.Client or a scheduler address "
                         f"'tcp://host:port'; got {type(client).__name__}")

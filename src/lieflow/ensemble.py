@@ -198,7 +198,8 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         _check_axes(args, args_axis, n)
     solver = ChunkSolver(generator=generator, t=t, method=method, action=action, coords=coords,
                          kind=kind, args_axis=args_axis if args is not None else None, save=save,
-                         backend=backend, unroll=int(unroll), block=block, devices=None,
+                         backend=backend, unroll=check_count(unroll, "unroll"), block=block,
+                         devices=None,
                          reduce=reduce, to_numpy=client is not None,
                          x64=backend == "jax" and bool(rt.load().config.jax_enable_x64))
     if client is not None:

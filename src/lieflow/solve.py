@@ -21,7 +21,7 @@ from .outcomes import Outcome
 from .problem import define
 from .recorder import Recorder, StepFailure, locate_nonfinite
 from .result import Solution
-from .validation import check_not_traced, resolve_backend
+from .validation import check_count, check_not_traced, resolve_backend
 
 
 def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinates="exp",
@@ -106,6 +106,7 @@ def solve(generator, y0, t_span, h=None, method="rkmk4", action=None, coordinate
         accepted step before it is kept.
     """
     check_not_traced("lf.solve", y0, t_span, h, args)
+    unroll, buffer = check_count(unroll, "unroll"), check_count(buffer, "buffer")
     problem = define(generator, y0, t_span, h, method, action, coordinates, check, tol, rtol,
                      atol, first_step, max_step, max_steps, dense_output, t_eval, events, args)
     if resolve_backend(backend, y0) == "jax":

@@ -39,7 +39,7 @@ from ..groups.so3 import SO3, cross
 from ..plotting import few_ticks, finish, panels
 from ..second_order import solve_embedded, solve_second_order
 from .studies import (Study, begin_simulation, example_main, print_lines, second_order_study,
-                      timed)
+                      steps_text, timed)
 
 MASS = 10.0
 INERTIA_ROT = np.array([0.5, 0.5, 0.1])
@@ -257,7 +257,7 @@ def fly(doc: str, run_flight, method: str, h: float, t1: float, plot=None,
     sol, seconds = timed(run_flight, method, h, t1)
     if not sol.success:
         raise SystemExit(sol.message)
-    print(f"{method}, h = {h:g}, t in [0, {t1:g}]: {len(sol.t) - 1} steps, "
+    print(f"{method}, h = {h:g}, t in [0, {t1:g}]: {steps_text(len(sol.t) - 1)}, "
           f"{sol.nfev} {calls}, {seconds:.2f} s")
     print_lines(summary(sol))
     return sol

@@ -181,6 +181,11 @@ def report_convergence(study: Study, methods=None, plot=None, title: str = "conv
     return rows
 
 
+def steps_text(count: int) -> str:
+    """``"1 step"``, ``"12 steps"``: a count of steps for a summary line."""
+    return f"{count} step" if count == 1 else f"{count} steps"
+
+
 def timed(function: Callable, *args, **kwargs) -> tuple:
     """``(function(*args, **kwargs), wall seconds)``."""
     start = time.perf_counter()
@@ -220,7 +225,7 @@ def report(title: str, sol, seconds: float, lines: dict) -> None:
         Further ``key: value`` lines.
     """
     print(title)
-    print(f"  method {sol.method}, {len(sol.t) - 1} steps to t = {sol.t[-1]:g}, "
+    print(f"  method {sol.method}, {steps_text(len(sol.t) - 1)} to t = {sol.t[-1]:g}, "
           f"{sol.nfev} generator calls, {seconds:.3f} s")
     if not sol.success:
         print(f"  {sol.message}")

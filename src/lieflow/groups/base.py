@@ -204,7 +204,8 @@ class LieGroup:
 
     def act_on_vector(self, g, v):
         """Point(s) ``v`` ``(..., n)`` moved by element(s) ``g``: ``g v``."""
-        return (g @ v[..., None])[..., 0]
+        xp = namespace(g, v)
+        return (asarray(g, xp) @ asarray(v, xp)[..., None])[..., 0]
 
     def vector_velocity(self, xi, v):
         """``d/de exp(e xi) v`` at ``e = 0``: ``hat(xi) v``."""
@@ -233,7 +234,10 @@ class LieGroup:
 
     def compose(self, a, b):
         """Group product ``a b``."""
-        return a @ b
+        if type(a) is np.ndarray and type(b) is np.ndarray:  # in every move: decided in one test
+            return a @ b
+        xp = namespace(a, b)
+        return asarray(a, xp) @ asarray(b, xp)  # lists too
 
     def inverse(self, a):
         """Group inverse ``a^{-1}``."""

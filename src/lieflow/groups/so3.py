@@ -334,6 +334,10 @@ class _SO3(RotationAlgebra):
     quadratic = True
 
     def hat(self, w):
+        if type(w) is np.ndarray and w.shape == (3,) and w.dtype.char == "d":
+            # one vector (the error norm of every adaptive step): its entries on floats,
+            # 1.0 us instead of 2.6 through the component dispatch
+            return np.array(hat_components(w.tolist())).reshape(3, 3)
         xp = kernel_namespace(w)
         return assemble(hat_components(components(w, xp)), xp, (3, 3))
 
