@@ -5,10 +5,7 @@ Skipped where JAX is not installed. The shipped problems' generators
 same functions run on both paths; the first test checks they trace and agree.
 """
 
-import os
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -22,6 +19,7 @@ from lieflow import compiled, control, jax_runtime  # noqa: E402
 from lieflow.examples import example23  # noqa: E402
 from lieflow.methods import METHODS  # noqa: E402
 
+from float32_process import run_float32  # noqa: E402
 from problems import PROBLEMS, entrywise  # noqa: E402
 
 jax_runtime.setup()  # float64 on, before anything below is traced
@@ -581,11 +579,7 @@ def test_float32_when_x64_is_off():
         "assert R.dtype == jnp.float32, R.dtype\n"
         "R = np.asarray(R, dtype=float)\n"
         "print(ex.error(ex.reference(), R), np.linalg.norm(R.T @ R - np.eye(3)))\n")
-    env = dict(os.environ, JAX_ENABLE_X64="0", JAX_PLATFORMS="cpu")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=300)
-    assert out.returncode == 0, out.stderr
-    error, defect = map(float, out.stdout.split())
+    error, defect = map(float, run_float32(code).split())
     assert error < 2e-4 and defect < 1e-4  # float64: 8.3e-7 and 1e-14
 
 

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 import lieflow as lf
+from float32_process import run_float32
 from lieflow.examples import example23
 
 SO3 = lf.SO3
@@ -342,10 +343,6 @@ def test_float32_warns_of_an_rtol_it_cannot_resolve():
         " atol=1e-10)\n"
         "    lf.solve(ex.generator, y0, (0.0, 0.1), action=ex.ACTION, method='rkmk45')\n"
         "print('|'.join(str(w.message) for w in caught))\n")
-    env = dict(os.environ, JAX_ENABLE_X64="0", JAX_PLATFORMS="cpu")
-    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
-                         timeout=300)
-    assert out.returncode == 0, out.stderr
-    messages = out.stdout.strip().split("|")
+    messages = run_float32(code).strip().split("|")
     # one warning, of the tight rtol; the default rtol (1e-6) is not warned of
     assert len(messages) == 1 and "rtol = 1e-10 is below what float32 resolves" in messages[0]
