@@ -454,7 +454,7 @@ def test_more_bad_options(problem):
 
 
 def test_a_closed_client_is_named(problem):
-    cluster = distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=None)
+    cluster = distributed.LocalCluster(n_workers=1, processes=False, dashboard_address=":0")
     c = distributed.Client(cluster)
     c.close()
     cluster.close()

@@ -174,6 +174,16 @@ def test_stage_sums_equal_the_linear_combinations(batch):
     for i in (s, s + 1):
         assert_close(sums.total(i), h * sum(W[i, j] * K[j] for j in range(s)))
     np.testing.assert_array_equal(sums.values, K)
+    # one point's sums by BLAS dot products (no batch to agree with): the same to round-off
+    if batch == ():
+        dots = StageSums(W).begin(h, K[0], batch_identical=False)
+        for i in range(1, s):
+            if nonzero(W[i]):
+                assert_close(dots.total(i), sums.total(i))
+            dots.add(i, K[i])
+        for i in (s, s + 1):
+            assert_close(dots.total(i), sums.total(i))
+        np.testing.assert_array_equal(dots.values, K)
     # and each trajectory's sums are those of its own solve, bit for bit, wherever it sits
     # in a batch (elementwise operations in the order of the stages)
     if batch == (5,):

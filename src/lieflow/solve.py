@@ -172,6 +172,9 @@ class AdaptiveSteps:
 
     def __init__(self, problem, system):
         self.problem, self.system = problem, system
+        # one trajectory with steps of its own: no batch to agree with bit for bit, so the
+        # stage sums may take BLAS's order (methods.base.StageSums, about 9% of a solve)
+        system.batch_identical = False
         self.rejected = 0
 
     def _start(self):

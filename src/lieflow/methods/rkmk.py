@@ -66,7 +66,7 @@ class RKMK(HermiteDense, Method):
         c = self._nodes
         dinv = system.dinv_function(self._truncation(system))
         Y, F = y, system.first(t, y, f0)
-        sums = self.sums.begin(h, F)  # row 0 has no coefficients: K_1 = xi(t, y)
+        sums = self.sums.begin(h, F, system.batch_identical)  # row 0: K_1 = xi(t, y)
         for i, row in enumerate(self._rows[1:], start=1):
             if not row:
                 Y = y
