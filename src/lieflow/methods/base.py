@@ -375,8 +375,6 @@ class StageSums:
         self.weights = np.array(weights, dtype=float)
         self.stages = self.weights.shape[1]
         self.nonzero = [nonzero(row) for row in self.weights]
-        #: the stages each row uses: up to its last non-zero weight
-        self.ends = [row[-1] + 1 if row else 1 for row in self.nonzero]
         self._columns = {}
 
     def columns(self, ndim):
@@ -431,13 +429,15 @@ class StepSums:
 class DotStepSums:
     """:class:`StepSums` of one point by BLAS dot products (see :class:`StageSums`): the
     stage values in a buffer ``(s, dim)``, and ``total(i)`` the product of the row
-    ``h W[i]`` (up to its last non-zero weight) with them."""
+    ``h W[i]`` with them."""
 
-    __slots__ = ("spec", "values", "_rows")
+    __slots__ = ("values", "_rows")
 
     def __init__(self, spec: StageSums, h, first):
-        self.spec = spec
-        self.values = np.empty((spec.stages,) + first.shape)
+        # zeros where no stage is yet: a row times them adds zeros (its weights there are
+        # zero too), so a row need not be cut to its stages (two slices less a sum: 2.7 ->
+        # 2.0 us)
+        self.values = np.zeros((spec.stages,) + first.shape)
         self.values[0] = first
         self._rows = h * spec.weights  # h W_ij, one array operation per step
 
@@ -447,8 +447,7 @@ class DotStepSums:
 
     def total(self, i):
         """``h sum_j W_ij K_j`` over the stages added (row ``i`` must not use later ones)."""
-        n = self.spec.ends[i]
-        return np.dot(self._rows[i, :n], self.values[:n])
+        return np.dot(self._rows[i], self.values)
 
 
 def nonzero(row) -> tuple:
