@@ -460,3 +460,24 @@ def test_a_closed_client_is_named(problem):
     cluster.close()
     with pytest.raises(ValueError, match="client is closed"):
         lf.solve_ensemble(**problem, client=c)
+
+
+def test_store_fingerprint_of_the_same_code_compiled_twice_is_the_same():
+    # a function's code objects print with their address (a comprehension's is nested in
+    # the function's constants): the fingerprint takes their bytes, so the same source in
+    # another process (here: compiled again) resumes its store
+    from lieflow import chunking
+
+    source = "def quantity(t, y):\n    return [v * 2.0 for v in y[-1, :, 0, 0]]\n"
+    made = []
+    for _ in range(2):
+        scope = {}
+        exec(compile(source, "<reducer>", "exec"), scope)
+        made.append(scope["quantity"])
+    assert made[0].__code__ is not made[1].__code__
+    assert chunking.fingerprint(reducers.Gather(made[0])) == chunking.fingerprint(reducers.Gather(made[1]))
+    other = source.replace("2.0", "3.0")
+    scope = {}
+    exec(compile(other, "<reducer>", "exec"), scope)
+    assert chunking.fingerprint(reducers.Gather(scope["quantity"])) != \
+        chunking.fingerprint(reducers.Gather(made[0]))

@@ -22,6 +22,7 @@ import multiprocessing
 import os
 import pickle
 import sys
+import types
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -59,7 +60,7 @@ def available_cores() -> int:
 
 # --- running the chunks ------------------------------------------------------------------
 
-def run(solver, tasks, execute, store=None, progress=False, t=None):
+def run(solver, tasks, execute, t, store=None, progress=False):
     """Every task's :class:`~lieflow.result.EnsembleSolution`, in the order of ``tasks``.
 
     Parameters
@@ -70,6 +71,8 @@ def run(solver, tasks, execute, store=None, progress=False, t=None):
     execute : callable
         ``execute(solver, tasks)`` yields ``(position in tasks, result)`` as chunks finish
         (:func:`serial`, :func:`local_executor`, :func:`lieflow.distributed.executor`).
+    t : array
+        The run's time grid (for the store: which chunks ran to its end, :func:`reached`).
     store : Store, optional
         Chunks it holds are read instead of solved; each chunk solved is written to it as
         soon as it arrives, so that an interrupted run resumes where it stopped. A chunk
@@ -77,8 +80,6 @@ def run(solver, tasks, execute, store=None, progress=False, t=None):
         passing fault) is not written, so that running again solves it again.
     progress : bool
         A tqdm progress bar over the chunks.
-    t : array, optional
-        The run's time grid (for the store: which chunks ran to its end, :func:`reached`).
     """
     from tqdm.auto import tqdm
 
@@ -88,7 +89,7 @@ def run(solver, tasks, execute, store=None, progress=False, t=None):
               disable=not progress, desc="ensemble") as bar:
         for j, part in execute(solver, [tasks[i] for i in todo]):
             parts[todo[j]] = part
-            if store is not None and (t is None or reached(part, t)):
+            if store is not None and reached(part, t):
                 store.save(tasks[todo[j]], part)
             bar.update()
     return parts
@@ -249,10 +250,17 @@ def _feed(digest, part, depth):
         code = getattr(part, "__code__", None)
         if code is not None:  # a function: its name, code, constants and closed-over values
             digest.update(f"function {getattr(part, '__qualname__', '')}".encode())
-            digest.update(code.co_code)
-            digest.update(repr(code.co_consts).encode())
+            _feed(digest, code, depth + 1)
             for cell in getattr(part, "__closure__", None) or ():
-                _feed(digest, cell.cell_contents, depth + 1)
+                try:
+                    contents = cell.cell_contents
+                except ValueError:  # a cell not yet filled
+                    contents = None
+                _feed(digest, contents, depth + 1)
+            return
+        if isinstance(part, types.CodeType):  # by its bytes: its repr holds an address
+            digest.update(part.co_code)
+            _feed(digest, part.co_consts, depth + 1)  # nested code (comprehensions) too
             return
         if hasattr(part, "__dict__") and not isinstance(part, type):
             digest.update(f"object {type(part).__qualname__}".encode())

@@ -219,7 +219,7 @@ def solve_ensemble(generator, y0s, t_span, h=None, method="rkmk4", action=None, 
         store = chunking.Store(store, chunking.fingerprint(
             y0_np, *_leaves(args), t, method.name, backend, save, size, args_axis, action,
             type(coords).__name__, reduce))
-    parts = chunking.run(solver, tasks, execute, store, progress, t)
+    parts = chunking.run(solver, tasks, execute, t, store, progress)
     return chunking.combine(parts, t, save, n, reduce, workers)
 
 
